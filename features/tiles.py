@@ -1,0 +1,148 @@
+"""Grid tile coding over a box [low, high] in R^d (Sutton 1996; Sutton & Barto, Sec. 8.3.2).
+
+There are ``tilings`` grids of ``bins[0] x ... x bins[d-1]`` tiles each.  Tile widths are
+``w_d = (high_d - low_d) / (bins_d - 1)``, so that one grid of ``bins_d`` tiles covers the box
+with one tile width to spare, and every displaced grid still covers the whole box with exactly
+``bins_d`` tiles per dimension and no clipping.
+
+Offset scheme (asymmetric displacement, Sutton & Barto Sec. 9.5.4): tiling ``t`` is shifted,
+in dimension ``d``, by ``((t * (2 d + 1)) mod tilings) / tilings`` of a tile width.  The odd
+multipliers (1, 3, 5, ...) keep the tilings from shifting along the diagonal together.
+
+Observation ``x`` falls, in tiling ``t``, into tile coordinates
+``c_d = floor((clip(x_d, low_d, high_d) - low_d) / w_d + offset_{t,d})`` in ``[0, bins_d)``.
+Its feature id is ``t * prod(bins) + ravel(c)`` (C order), in a full space of
+``tilings * prod(bins)`` state features: 10 x 9 x 9 = 810 for Mountain Car and
+48 x 6^4 = 62,208 for Acrobot.  Exactly one feature per tiling is active.
+
+A state-action feature, where a layout needs one, is ``state_id * n_actions + action``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+__all__ = ["TileCoder", "tile_ids", "state_action_ids"]
+
+
+@nb.njit(cache=True)
+def tile_ids(x, low, high, inv_width, offsets, strides, bins, out):
+    """Write the ``tilings`` active feature ids of observation ``x`` into ``out`` (compiled form).
+
+    Args:
+      x: float64[d] observation.
+      low, high, inv_width: float64[d] box bounds and reciprocal tile widths.
+      offsets: float64[tilings, d] displacement of each tiling, in tile widths.
+      strides: int64[d] C-order strides of one tiling's grid.
+      bins: int64[d] tiles per dimension.
+      out: int64[tilings] destination.
+    """
+    n_tilings = offsets.shape[0]
+    d = x.shape[0]
+    per_tiling = strides[0] * bins[0]
+    for t in range(n_tilings):
+        idx = t * per_tiling
+        for k in range(d):
+            v = x[k]
+            if v < low[k]:
+                v = low[k]
+            elif v > high[k]:
+                v = high[k]
+            c = np.int64(np.floor((v - low[k]) * inv_width[k] + offsets[t, k]))
+            if c >= bins[k]:
+                c = bins[k] - 1
+            elif c < 0:
+                c = 0
+            idx += c * strides[k]
+        out[t] = idx
+
+
+def state_action_ids(state_ids: np.ndarray, action: int, n_actions: int) -> np.ndarray:
+    """Fold an action into state feature ids: ``id * n_actions + action``."""
+    return np.asarray(state_ids, dtype=np.int64) * n_actions + action
+
+
+@dataclass(frozen=True)
+class TileCoder:
+    """Displaced grid tilings of a box; see the module docstring for the offset scheme.
+
+    :param low: lower bounds, one per dimension (finite).
+    :param high: upper bounds, one per dimension (finite, > low).
+    :param tilings: number of tilings n (active features per observation).
+    :param bins: tiles per dimension in each tiling, an int or one per dimension (>= 2).
+    """
+
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    tilings: int
+    bins: tuple[int, ...]
+    _arrays: dict = field(init=False, repr=False, compare=False)
+
+    def __init__(self, low, high, tilings: int, bins) -> None:
+        low_a = np.asarray(low, dtype=np.float64).reshape(-1)
+        high_a = np.asarray(high, dtype=np.float64).reshape(-1)
+        d = low_a.shape[0]
+        if high_a.shape[0] != d:
+            raise ValueError(f"low has {d} dimensions but high has {high_a.shape[0]}")
+        if not (np.all(np.isfinite(low_a)) and np.all(np.isfinite(high_a))):
+            raise ValueError("tile bounds must be finite; give explicit low/high for unbounded spaces")
+        if np.any(high_a <= low_a):
+            raise ValueError("each high bound must exceed its low bound")
+        bins_a = np.broadcast_to(np.asarray(bins, dtype=np.int64).reshape(-1), (d,)).copy()
+        if np.any(bins_a < 2):
+            raise ValueError("bins must be >= 2 in every dimension")
+        if int(tilings) < 1:
+            raise ValueError(f"tilings must be >= 1, got {tilings}")
+        object.__setattr__(self, "low", tuple(float(v) for v in low_a))
+        object.__setattr__(self, "high", tuple(float(v) for v in high_a))
+        object.__setattr__(self, "tilings", int(tilings))
+        object.__setattr__(self, "bins", tuple(int(b) for b in bins_a))
+        t = np.arange(self.tilings)[:, None]
+        dims = np.arange(d)[None, :]
+        offsets = ((t * (2 * dims + 1)) % self.tilings) / self.tilings
+        strides = np.ones(d, dtype=np.int64)
+        for k in range(d - 2, -1, -1):
+            strides[k] = strides[k + 1] * bins_a[k + 1]
+        arrays = {
+            "low": low_a,
+            "high": high_a,
+            "inv_width": (bins_a - 1) / (high_a - low_a),
+            "offsets": np.ascontiguousarray(offsets, dtype=np.float64),
+            "strides": strides,
+            "bins": bins_a,
+        }
+        object.__setattr__(self, "_arrays", arrays)
+
+    @property
+    def dims(self) -> int:
+        return len(self.low)
+
+    @property
+    def n_features(self) -> int:
+        """Size of the full state-feature space: tilings * prod(bins)."""
+        return self.tilings * int(np.prod(self.bins))
+
+    @property
+    def kernel_args(self) -> tuple[np.ndarray, ...]:
+        """(low, high, inv_width, offsets, strides, bins), the arrays ``tile_ids`` takes."""
+        a = self._arrays
+        return a["low"], a["high"], a["inv_width"], a["offsets"], a["strides"], a["bins"]
+
+    def ids(self, x) -> np.ndarray:
+        """Active feature ids (one per tiling) of one observation."""
+        out = np.empty(self.tilings, dtype=np.int64)
+        tile_ids(np.asarray(x, dtype=np.float64).reshape(-1), *self.kernel_args, out)
+        return out
+
+    def ids_batch(self, xs) -> np.ndarray:
+        """Vectorised form: int64[N, tilings] ids of N observations, computed with numpy."""
+        a = self._arrays
+        xs = np.clip(np.atleast_2d(np.asarray(xs, dtype=np.float64)), a["low"], a["high"])
+        scaled = (xs - a["low"]) * a["inv_width"]  # [N, d]
+        coords = np.floor(scaled[:, None, :] + a["offsets"][None, :, :]).astype(np.int64)
+        coords = np.clip(coords, 0, a["bins"] - 1)
+        per_tiling = int(np.prod(self.bins))
+        return np.arange(self.tilings)[None, :] * per_tiling + coords @ a["strides"]

@@ -1,0 +1,1 @@
+"""The sweep service: sweep files, the Ray driver, MLflow tracking and reports."""
