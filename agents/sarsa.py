@@ -1,0 +1,375 @@
+"""Linear SARSA(lambda) over hashed sparse binary features: eq. (2), and eq. (5) for tug-of-war.
+
+The update lives here once, as small numba kernels that both the compiled episode loops
+(``agents.loops``) and the Python-facing ``SarsaAgent`` call, so every path runs the same arithmetic.
+
+For a transition (s, a, r, s', a') with hashed features phi~ (eq. 3 or 4):
+
+    delta = r + gamma * Q(s', a') - Q(s, a)          (r - Q(s, a) at a terminal s')
+    e     = gamma * lambda * e + phi~(s, a)           (accumulating; replacing sets e_i = phi~_i)
+    theta = theta + (alpha / k) * delta * e           (k = active features of phi(s, a), Sec. 4.2.1)
+
+Traces are sparse: a list of (bucket, value) pairs plus a bucket -> slot map, so a step costs
+O(live traces + k * n_actions), never O(m).  Traces whose magnitude falls below
+``TRACE_THRESHOLD`` are dropped (with gamma * lambda = 0.9 a unit trace lives ~87 steps).
+
+Action layouts, and what m means under each:
+
+* ``per_action`` (default): one table of m weights per action, memory m * n_actions.  A state
+  feature x of action a lives at ``a * m + h(x)`` with sign xi(x): every action sees the same
+  hash function, and collisions happen only between state features.
+* ``shared``: one table of m weights in all, memory m.  The key is ``x * n_actions + a``, so
+  state features of different actions can collide too.
+
+With ``hashing="none"`` the table is the full vector: m is the number of state features
+(per_action) or state features times actions (shared).
+
+Divergence: after every update Q(s', a') is recomputed; a non-finite value, or one beyond
+``divergence_limit`` in magnitude, stops learning and flags the trial ``diverged``.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from features.hashing import Hasher, bucket, sign
+
+__all__ = ["SarsaAgent", "TRACE_THRESHOLD", "DIVERGENCE_LIMIT", "make_agent_state", "LAYOUT_CODES"]
+
+TRACE_THRESHOLD = 1e-4
+DIVERGENCE_LIMIT = 1e9
+LAYOUT_CODES = {"per_action": 0, "shared": 1}
+
+# Slots of the int64 ``ints`` vector of an agent state.
+I_METHOD, I_M, I_SHARED, I_ACTIONS, I_K, I_REPLACING, I_ACTION, I_DIVERGED, I_LEARNING = range(9)
+# Slots of the float64 ``reals`` vector.
+R_ALPHA, R_GAMMA, R_LAMBDA, R_EPSILON, R_QCUR, R_THRESHOLD, R_LIMIT = range(7)
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+_INV53 = 1.0 / 9007199254740992.0
+
+
+@nb.njit(cache=True, inline="always")
+def rand_u64(rng):
+    """splitmix64: one 64-bit draw from the uint64[1] state ``rng`` (the same stream on every path)."""
+    rng[0] += _GOLDEN
+    z = rng[0]
+    z = (z ^ (z >> _S30)) * _MIX1
+    z = (z ^ (z >> _S27)) * _MIX2
+    return z ^ (z >> _S31)
+
+
+@nb.njit(cache=True, inline="always")
+def rand_uniform(rng):
+    """A float64 in [0, 1) with 53 random bits."""
+    return np.float64(rand_u64(rng) >> _S11) * _INV53
+
+
+@nb.njit(cache=True, inline="always")
+def rand_below(rng, n):
+    """An int in [0, n)."""
+    return np.int64(rand_uniform(rng) * n)
+
+
+@nb.njit(cache=True)
+def hash_features(ints, params, ids, k, idx, sgn):
+    """Hashed features of every action for the k active state-feature ids: fills idx[a, :k], sgn[a, :k].
+
+    Eq. (3)/(4): component i of phi~(s, a) is the sum of sgn[a, j] over j with idx[a, j] = i.
+    """
+    method = ints[I_METHOD]
+    m = ints[I_M]
+    n_actions = ints[I_ACTIONS]
+    if ints[I_SHARED] == 0:
+        for j in range(k):
+            b = bucket(method, params, m, ids[j])
+            s = sign(method, params, ids[j])
+            for a in range(n_actions):
+                idx[a, j] = a * m + b
+                sgn[a, j] = s
+    else:
+        for a in range(n_actions):
+            for j in range(k):
+                key = ids[j] * n_actions + a
+                idx[a, j] = bucket(method, params, m, key)
+                sgn[a, j] = sign(method, params, key)
+
+
+@nb.njit(cache=True, inline="always")
+def q_value(theta, idx_a, sgn_a, k):
+    """Q(s, a) = theta . phi~(s, a), summed over the k active features."""
+    q = 0.0
+    for j in range(k):
+        q += sgn_a[j] * theta[idx_a[j]]
+    return q
+
+
+@nb.njit(cache=True)
+def select_action(theta, idx, sgn, k, n_actions, epsilon, rng, q):
+    """Epsilon-greedy action from Q(s, .), ties broken uniformly at random; fills q[:n_actions]."""
+    for a in range(n_actions):
+        q[a] = q_value(theta, idx[a], sgn[a], k)
+    if epsilon > 0.0 and rand_uniform(rng) < epsilon:
+        return rand_below(rng, n_actions)
+    best = q[0]
+    ties = 1
+    for a in range(1, n_actions):
+        if q[a] > best:
+            best = q[a]
+            ties = 1
+        elif q[a] == best:
+            ties += 1
+    pick = rand_below(rng, ties) if ties > 1 else 0
+    for a in range(n_actions):
+        if q[a] == best:
+            if pick == 0:
+                return a
+            pick -= 1
+    return 0
+
+
+@nb.njit(cache=True)
+def clear_traces(tr_idx, tr_pos, tr_n):
+    for i in range(tr_n[0]):
+        tr_pos[tr_idx[i]] = -1
+    tr_n[0] = 0
+
+
+@nb.njit(cache=True)
+def update_traces(tr_idx, tr_val, tr_pos, tr_n, decay, threshold, idx_a, sgn_a, k, replacing):
+    """e <- decay * e + phi~(s, a) (or e_i <- phi~_i on active buckets when replacing)."""
+    n = tr_n[0]
+    if decay == 0.0:
+        for i in range(n):
+            tr_pos[tr_idx[i]] = -1
+        n = 0
+    else:
+        i = 0
+        while i < n:
+            v = tr_val[i] * decay
+            if abs(v) < threshold:
+                # swap-remove keeps the live list dense
+                tr_pos[tr_idx[i]] = -1
+                n -= 1
+                if i < n:
+                    tr_idx[i] = tr_idx[n]
+                    tr_val[i] = tr_val[n]
+                    tr_pos[tr_idx[i]] = i
+            else:
+                tr_val[i] = v
+                i += 1
+    for j in range(k):
+        b = idx_a[j]
+        p = tr_pos[b]
+        if p < 0:
+            p = n
+            tr_idx[p] = b
+            tr_val[p] = 0.0
+            tr_pos[b] = p
+            n += 1
+        elif replacing:
+            tr_val[p] = 0.0
+    for j in range(k):
+        tr_val[tr_pos[idx_a[j]]] += sgn_a[j]
+    tr_n[0] = n
+
+
+@nb.njit(cache=True)
+def apply_traces(theta, tr_idx, tr_val, tr_n, step):
+    """theta <- theta + step * e over the live traces."""
+    for i in range(tr_n[0]):
+        theta[tr_idx[i]] += step * tr_val[i]
+
+
+@nb.njit(cache=True)
+def learn(agent, cur_idx, cur_sgn, k, delta):
+    """One SARSA(lambda) update of eq. (2)/(5) along phi~(s, a) = (cur_idx, cur_sgn) with TD error delta."""
+    theta, tr_idx, tr_val, tr_pos, tr_n, ints, reals = agent[0], agent[1], agent[2], agent[3], agent[4], agent[5], agent[6]
+    update_traces(
+        tr_idx, tr_val, tr_pos, tr_n, reals[R_GAMMA] * reals[R_LAMBDA], reals[R_THRESHOLD],
+        cur_idx, cur_sgn, k, ints[I_REPLACING] != 0,
+    )
+    apply_traces(theta, tr_idx, tr_val, tr_n, reals[R_ALPHA] / k * delta)
+
+
+@nb.njit(cache=True)
+def begin_episode(agent, params, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
+    """Start an episode at state features ``ids[:k]``: clear traces, pick a_0; returns a_0."""
+    ints, reals = agent[5], agent[6]
+    clear_traces(agent[1], agent[3], agent[4])
+    hash_features(ints, params, ids, k, idx, sgn)
+    a = select_action(agent[0], idx, sgn, k, ints[I_ACTIONS], reals[R_EPSILON], rng, q)
+    _set_current(ints, reals, idx, sgn, q, k, a, cur_idx, cur_sgn)
+    return a
+
+
+@nb.njit(cache=True)
+def step(agent, params, reward, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
+    """Observe r_t and the non-terminal s_{t+1} (features ``ids[:k]``): choose a_{t+1}, learn; returns it."""
+    theta, ints, reals = agent[0], agent[5], agent[6]
+    hash_features(ints, params, ids, k, idx, sgn)
+    a = select_action(theta, idx, sgn, k, ints[I_ACTIONS], reals[R_EPSILON], rng, q)
+    if ints[I_LEARNING] != 0:
+        delta = reward + reals[R_GAMMA] * q[a] - reals[R_QCUR]
+        learn(agent, cur_idx, cur_sgn, ints[I_K], delta)
+        # Q(s', a') moved with theta; eq. (2) takes the next delta with theta_{t+1}.
+        q[a] = q_value(theta, idx[a], sgn[a], k)
+        _check_divergence(ints, reals, q[a], delta)
+    _set_current(ints, reals, idx, sgn, q, k, a, cur_idx, cur_sgn)
+    return a
+
+
+@nb.njit(cache=True)
+def end_episode(agent, reward, cur_idx, cur_sgn):
+    """Observe the final reward at a terminal state: delta = r - Q(s, a)."""
+    ints, reals = agent[5], agent[6]
+    if ints[I_LEARNING] != 0:
+        delta = reward - reals[R_QCUR]
+        learn(agent, cur_idx, cur_sgn, ints[I_K], delta)
+        _check_divergence(ints, reals, q_value(agent[0], cur_idx, cur_sgn, ints[I_K]), delta)
+
+
+@nb.njit(cache=True, inline="always")
+def _set_current(ints, reals, idx, sgn, q, k, a, cur_idx, cur_sgn):
+    for j in range(k):
+        cur_idx[j] = idx[a, j]
+        cur_sgn[j] = sgn[a, j]
+    ints[I_K] = k
+    ints[I_ACTION] = a
+    reals[R_QCUR] = q[a]
+
+
+@nb.njit(cache=True, inline="always")
+def _check_divergence(ints, reals, qv, delta):
+    limit = reals[R_LIMIT]
+    if not (abs(qv) <= limit and abs(delta) <= limit):  # also true for NaN
+        ints[I_DIVERGED] = 1
+        ints[I_LEARNING] = 0
+
+
+def make_agent_state(
+    n_actions: int,
+    hasher: Hasher,
+    *,
+    layout: str = "per_action",
+    alpha: float,
+    gamma: float,
+    lambda_: float,
+    epsilon: float,
+    replacing: bool = False,
+    trace_threshold: float = TRACE_THRESHOLD,
+    divergence_limit: float = DIVERGENCE_LIMIT,
+) -> tuple:
+    """The tuple of arrays (theta, tr_idx, tr_val, tr_pos, tr_n, ints, reals) that the kernels take."""
+    shared = LAYOUT_CODES[layout]
+    size = int(hasher.m) * (1 if shared else int(n_actions))
+    theta = np.zeros(size, dtype=np.float64)
+    tr_idx = np.zeros(size, dtype=np.int64)
+    tr_val = np.zeros(size, dtype=np.float64)
+    tr_pos = np.full(size, -1, dtype=np.int64)
+    tr_n = np.zeros(1, dtype=np.int64)
+    ints = np.zeros(9, dtype=np.int64)
+    ints[I_METHOD] = hasher.code
+    ints[I_M] = int(hasher.m)
+    ints[I_SHARED] = shared
+    ints[I_ACTIONS] = int(n_actions)
+    ints[I_REPLACING] = int(bool(replacing))
+    ints[I_LEARNING] = int(alpha > 0)
+    reals = np.zeros(7, dtype=np.float64)
+    reals[R_ALPHA] = alpha
+    reals[R_GAMMA] = gamma
+    reals[R_LAMBDA] = lambda_
+    reals[R_EPSILON] = epsilon
+    reals[R_THRESHOLD] = trace_threshold
+    reals[R_LIMIT] = divergence_limit
+    return (theta, tr_idx, tr_val, tr_pos, tr_n, ints, reals)
+
+
+class SarsaAgent:
+    """Hashed linear SARSA(lambda) with a Dopamine-style interface over sparse feature ids.
+
+    The caller turns observations into active state-feature ids (e.g. ``TileCoder.ids``); the agent
+    hashes them (eq. 3 or 4), acts epsilon-greedily and learns (eq. 2 / eq. 5)::
+
+        a = agent.begin_episode(ids)
+        while not done:
+            a = agent.step(reward, ids)     # non-terminal next state
+        agent.end_episode(reward)           # only when the episode terminated
+
+    :param n_actions: number of discrete actions.
+    :param hasher: the hash function (method, m, seed).
+    :param max_active: the largest number of active features per state.
+    :param seed: seed of the agent's own random stream (exploration and tie-breaking).
+    """
+
+    def __init__(
+        self,
+        n_actions: int,
+        hasher: Hasher,
+        max_active: int,
+        *,
+        seed: int,
+        layout: str = "per_action",
+        alpha: float,
+        gamma: float,
+        lambda_: float,
+        epsilon: float,
+        replacing: bool = False,
+        trace_threshold: float = TRACE_THRESHOLD,
+    ) -> None:
+        self.hasher = hasher
+        self.n_actions = int(n_actions)
+        self.state = make_agent_state(
+            n_actions, hasher, layout=layout, alpha=alpha, gamma=gamma, lambda_=lambda_,
+            epsilon=epsilon, replacing=replacing, trace_threshold=trace_threshold,
+        )
+        self.rng = np.array([seed], dtype=np.uint64)
+        self.idx = np.zeros((n_actions, max_active), dtype=np.int64)
+        self.sgn = np.zeros((n_actions, max_active), dtype=np.float64)
+        self.q = np.zeros(n_actions, dtype=np.float64)
+        self.cur_idx = np.zeros(max_active, dtype=np.int64)
+        self.cur_sgn = np.zeros(max_active, dtype=np.float64)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The weight table: m * n_actions weights (per_action) or m (shared)."""
+        return self.state[0]
+
+    @property
+    def diverged(self) -> bool:
+        return bool(self.state[5][I_DIVERGED])
+
+    def set_learning(self, on: bool) -> None:
+        """Evaluation mode is ``set_learning(False)``: alpha = 0, epsilon unchanged."""
+        self.state[5][I_LEARNING] = int(on and self.state[6][R_ALPHA] > 0 and not self.diverged)
+
+    def begin_episode(self, ids: np.ndarray) -> int:
+        ids = np.ascontiguousarray(ids, dtype=np.int64)
+        return int(begin_episode(self.state, self.hasher.params, ids, ids.shape[0], self.idx, self.sgn,
+                                 self.q, self.cur_idx, self.cur_sgn, self.rng))
+
+    def step(self, reward: float, ids: np.ndarray) -> int:
+        ids = np.ascontiguousarray(ids, dtype=np.int64)
+        return int(step(self.state, self.hasher.params, float(reward), ids, ids.shape[0], self.idx, self.sgn,
+                        self.q, self.cur_idx, self.cur_sgn, self.rng))
+
+    def end_episode(self, reward: float) -> None:
+        end_episode(self.state, float(reward), self.cur_idx, self.cur_sgn)
+
+    @property
+    def live_traces(self) -> int:
+        """How many eligibility traces are currently above the threshold."""
+        return int(self.state[4][0])
+
+    def q_values(self, ids: np.ndarray) -> np.ndarray:
+        """Q(s, .) for state-feature ids, without acting or learning."""
+        ids = np.ascontiguousarray(ids, dtype=np.int64)
+        k = ids.shape[0]
+        idx = np.zeros((self.n_actions, k), dtype=np.int64)
+        sgn = np.zeros((self.n_actions, k), dtype=np.float64)
+        hash_features(self.state[5], self.hasher.params, ids, k, idx, sgn)
+        return np.array([q_value(self.theta, idx[a], sgn[a], k) for a in range(self.n_actions)])

@@ -1,0 +1,192 @@
+"""Run one trial: train hashed SARSA(lambda) for ``episodes``, then evaluate with alpha = 0.
+
+``run_trial`` is the single entry point that the CLI, the sweep actors and the benchmarks call.  It
+needs no Ray and no MLflow.  Mountain Car and Acrobot run on the compiled path (``agents.loops``);
+any other Box/Discrete gymnasium env runs on the generic path, which steps the gymnasium env from
+Python and calls the same compiled agent kernels.  For the same config both paths give the same
+episodes.
+
+Seeds: the agent's random stream (exploration, tie-breaking) and the environment's reset stream
+derive from ``config.seed``; the hash function from ``config.resolved_hash_seed``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from agents import dynamics
+from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
+from agents.envs import EnvSpec, env_spec, make_env, observe, reset
+from agents.loops import ACROBOT, run_episodes
+from agents.sarsa import SarsaAgent
+from features.hashing import Hasher
+from features.tiles import TileCoder
+
+__all__ = ["run_trial", "build", "Progress"]
+
+Progress = Callable[[int, int, int], None]
+"""progress(episodes_done, episodes_total, steps_done), called between chunks of work."""
+
+_CHUNK_SECONDS = 0.5
+
+
+def build(config: TrialConfig) -> tuple[EnvSpec, TileCoder, Hasher, str]:
+    """Resolve a config into (env spec, tile coder, hasher, path); raises ConfigError if it cannot run."""
+    spec = env_spec(config)
+    low = spec.low if config.low is None else np.asarray(config.low, dtype=np.float64)
+    high = spec.high if config.high is None else np.asarray(config.high, dtype=np.float64)
+    if low.shape != spec.low.shape:
+        raise ConfigError("low", f"{config.env_id} tiles {spec.low.shape[0]} dimensions; got {low.shape[0]} bounds")
+    bad = np.flatnonzero(~(np.isfinite(low) & np.isfinite(high)))
+    if bad.size:
+        raise ConfigError(
+            "low", f"the observation space of {config.env_id} is unbounded in dimension(s) "
+            f"{', '.join(map(str, bad))}; give explicit low and high bounds",
+        )
+    bins = spec.bins if config.bins is None else config.bins
+    bins_arr = np.atleast_1d(np.asarray(bins, dtype=np.int64))
+    if bins_arr.size not in (1, low.shape[0]):
+        raise ConfigError("bins", f"give one value or {low.shape[0]}; got {bins_arr.size}")
+    try:
+        coder = TileCoder(low, high, config.tilings or spec.tilings, bins_arr)
+    except ValueError as err:
+        raise ConfigError("low", str(err)) from None
+    if config.hashing == "none":
+        m = coder.n_features * (spec.n_actions if config.layout == "shared" else 1)
+    else:
+        m = config.m
+    hasher = Hasher(config.hashing, m, config.resolved_hash_seed)
+    if config.path == "compiled" and spec.compiled is None:
+        raise ConfigError("path", f"no compiled path for {config.env_id}; use path auto or generic")
+    path = "compiled" if spec.compiled is not None and config.path != "generic" else "generic"
+    return spec, coder, hasher, path
+
+
+def run_trial(config: TrialConfig, progress: Progress | None = None) -> TrialResult:
+    """Train for ``config.episodes`` (or until ``max_steps``), then evaluate ``eval_episodes``.
+
+    Returns a TrialResult whose outcome is ``diverged`` if the weights blew up (learning stops,
+    evaluation is skipped, and only the episodes before divergence are kept) and ``completed``
+    otherwise.
+    """
+    spec, coder, hasher, path = build(config)
+    agent = SarsaAgent(
+        spec.n_actions, hasher, coder.tilings, seed=derive_seed(config.seed, "agent"), layout=config.layout,
+        alpha=config.alpha, gamma=config.gamma, lambda_=config.lambda_, epsilon=config.epsilon,
+        replacing=config.traces == "replacing",
+    )
+    env_seed = derive_seed(config.seed, "env")
+    runner = _Compiled(spec, coder, agent, env_seed, config) if path == "compiled" else _Generic(
+        spec, coder, agent, env_seed, config)
+    t0 = time.perf_counter()
+    budget = -1 if config.max_steps is None else config.max_steps
+    train_r, train_l, train_steps = runner.run(config.episodes, budget, progress)
+    diverged = agent.diverged
+    eval_r = np.zeros(0)
+    eval_l = np.zeros(0, dtype=np.int64)
+    eval_steps = 0
+    if not diverged and config.eval_episodes > 0:
+        agent.set_learning(False)
+        eval_r, eval_l, eval_steps = runner.run(config.eval_episodes, -1, None)
+    seconds = time.perf_counter() - t0
+    runner.close()
+    return TrialResult(
+        config=config, outcome="diverged" if diverged else "completed",
+        episode_returns=train_r, episode_lengths=train_l, eval_returns=eval_r, eval_lengths=eval_l,
+        steps=train_steps + eval_steps, seconds=seconds, path=path, n_features=coder.n_features,
+        diverged_episode=int(train_r.size) if diverged else None,
+    )
+
+
+class _Compiled:
+    """Chunks of episodes inside ``agents.loops.run_episodes``; chunk sizes adapt to ~0.5 s."""
+
+    def __init__(self, spec: EnvSpec, coder: TileCoder, agent: SarsaAgent, env_seed: int, config: TrialConfig):
+        self.spec, self.coder, self.agent, self.config = spec, coder, agent, config
+        self.nips = spec.env_kwargs.get("book_or_nips") == "nips"
+        # The same stream gymnasium's AcrobotEnv draws its reset states from after reset(seed=env_seed).
+        self.reset_rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(env_seed)))
+
+    def _starts(self, n: int) -> np.ndarray:
+        if self.spec.compiled == ACROBOT:
+            return dynamics.acrobot_initial_states(self.reset_rng, n)
+        return np.tile(np.asarray(self.spec.fixed_start, dtype=np.float64), (n, 1))
+
+    def run(self, episodes: int, budget: int, progress: Progress | None) -> tuple[np.ndarray, np.ndarray, int]:
+        returns = np.zeros(episodes)
+        lengths = np.zeros(episodes, dtype=np.int64)
+        done, steps, chunk = 0, 0, min(episodes, 8)
+        a = self.agent
+        while done < episodes:
+            n = min(chunk, episodes - done)
+            t0 = time.perf_counter()
+            remaining = -1 if budget < 0 else budget - steps
+            ran, took = run_episodes(
+                self.spec.compiled, self.nips, self._starts(n), self.config.max_episode_steps, remaining,
+                a.state, a.hasher.params, self.coder.kernel_args, a.rng, returns[done:done + n], lengths[done:done + n],
+            )
+            done += ran
+            steps += took
+            if progress is not None:
+                progress(done, episodes, steps)
+            if ran < n or a.diverged or (budget >= 0 and steps >= budget):
+                break
+            elapsed = time.perf_counter() - t0
+            chunk = int(min(max(1, chunk * _CHUNK_SECONDS / max(elapsed, 1e-6)), 4 * chunk))
+        return returns[:done], lengths[:done], steps
+
+    def close(self) -> None:
+        pass
+
+
+class _Generic:
+    """Steps a gymnasium env from Python; every agent decision is one compiled kernel call."""
+
+    def __init__(self, spec: EnvSpec, coder: TileCoder, agent: SarsaAgent, env_seed: int, config: TrialConfig):
+        self.spec, self.coder, self.agent, self.config = spec, coder, agent, config
+        self.env = make_env(spec, config.max_episode_steps)
+        self.next_seed: int | None = env_seed
+
+    def run(self, episodes: int, budget: int, progress: Progress | None) -> tuple[np.ndarray, np.ndarray, int]:
+        returns, lengths = [], []
+        steps = 0
+        agent, spec, coder, env = self.agent, self.spec, self.coder, self.env
+        last_report = time.perf_counter()
+        for _ in range(episodes):
+            obs = reset(env, spec, self.next_seed)
+            self.next_seed = None
+            action = agent.begin_episode(coder.ids(obs))
+            ret, t, cut = 0.0, 0, False
+            while True:
+                obs, reward, terminated, truncated, _ = env.step(action)
+                ret += float(reward)
+                t += 1
+                if terminated:
+                    agent.end_episode(float(reward))
+                    break
+                action = agent.step(float(reward), coder.ids(observe(spec, obs)))
+                if truncated or agent.diverged:
+                    break
+                if budget >= 0 and steps + t >= budget:
+                    cut = True
+                    break
+            steps += t
+            if agent.diverged or cut:
+                break
+            returns.append(ret)
+            lengths.append(t)
+            if progress is not None and time.perf_counter() - last_report > _CHUNK_SECONDS:
+                progress(len(returns), episodes, steps)
+                last_report = time.perf_counter()
+            if budget >= 0 and steps >= budget:
+                break
+        if progress is not None:
+            progress(len(returns), episodes, steps)
+        return np.asarray(returns, dtype=np.float64), np.asarray(lengths, dtype=np.int64), steps
+
+    def close(self) -> None:
+        self.env.close()
+

@@ -1,0 +1,82 @@
+"""Grid tile coding: index space, compiled == vectorised form, displacement, generalisation."""
+
+import numpy as np
+import pytest
+
+from features.tiles import TileCoder, state_action_ids
+
+
+def test_paper_index_spaces():
+    assert TileCoder([-1.2, -0.07], [0.6, 0.07], 10, 9).n_features == 810
+    pi = np.pi
+    acrobot = TileCoder([-pi, -pi, -4 * pi, -9 * pi], [pi, pi, 4 * pi, 9 * pi], 48, 6)
+    assert acrobot.n_features == 62_208
+
+
+@pytest.mark.parametrize("dims,tilings,bins", [(2, 10, 9), (4, 48, 6), (3, 5, (4, 7, 3))])
+def test_compiled_matches_vectorised_and_ids_stay_in_their_tiling(dims, tilings, bins):
+    rng = np.random.default_rng(0)
+    low, high = -rng.uniform(0.5, 2, dims), rng.uniform(0.5, 2, dims)
+    coder = TileCoder(low, high, tilings, bins)
+    xs = rng.uniform(low - 0.3, high + 0.3, size=(500, dims))  # some outside the box
+    batch = coder.ids_batch(xs)
+    per_tiling = coder.n_features // tilings
+    for x, row in zip(xs, batch, strict=True):
+        ids = coder.ids(x)
+        assert ids.tolist() == row.tolist()
+        assert np.all(ids // per_tiling == np.arange(tilings))
+        assert ids.min() >= 0 and ids.max() < coder.n_features
+
+
+def test_outside_the_box_maps_to_the_edge_tiles():
+    coder = TileCoder([0.0, 0.0], [1.0, 1.0], 4, 5)
+    assert coder.ids([-10.0, 0.0]).tolist() == coder.ids([0.0, 0.0]).tolist()
+    assert coder.ids([1.0, 99.0]).tolist() == coder.ids([1.0, 1.0]).tolist()
+
+
+def test_every_tile_of_every_tiling_is_reachable():
+    coder = TileCoder([0.0, 0.0], [1.0, 1.0], 10, 9)
+    g = np.linspace(0, 1, 301)
+    xs = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    assert np.unique(coder.ids_batch(xs)).size == coder.n_features
+
+
+def test_shared_tiles_fall_linearly_with_distance_in_one_dimension():
+    """Displaced tilings generalise: x and x + d share n - round(d / w * n) tiles (uniform 1-D offsets)."""
+    n, bins = 8, 11
+    coder = TileCoder([0.0], [1.0], n, bins)
+    width = 1.0 / (bins - 1)
+    rng = np.random.default_rng(3)
+    for x in rng.uniform(0.05, 0.5, 50):
+        for shift in range(n + 2):
+            # stay clear of tile boundaries, where floating point decides
+            d = (shift + 0.5) * width / n if shift else 0.0
+            shared = int(np.sum(coder.ids([x]) == coder.ids([x + d])))
+            assert shared in (max(n - shift, 0), max(n - shift - 1, 0))
+
+
+def test_offsets_are_asymmetric_across_dimensions():
+    coder = TileCoder([0.0, 0.0], [1.0, 1.0], 10, 9)
+    offsets = coder.kernel_args[3]
+    assert offsets.shape == (10, 2)
+    assert not np.allclose(offsets[:, 0], offsets[:, 1])
+    assert sorted(np.round(offsets[:, 1] * 10).astype(int)) == list(range(10))
+
+
+def test_state_action_ids_fold_the_action():
+    assert state_action_ids(np.array([0, 5]), 2, 3).tolist() == [2, 17]
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(low=[0, 0], high=[1], tilings=2, bins=3), "dimensions"),
+        (dict(low=[0], high=[np.inf], tilings=2, bins=3), "finite"),
+        (dict(low=[1], high=[0], tilings=2, bins=3), "exceed"),
+        (dict(low=[0], high=[1], tilings=0, bins=3), "tilings"),
+        (dict(low=[0], high=[1], tilings=2, bins=1), "bins"),
+    ],
+)
+def test_bad_tile_coders_are_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        TileCoder(**kwargs)
