@@ -31,9 +31,12 @@ def _env_step(env, nips, state, action):
 
 
 @nb.njit(cache=True, inline="always")
-def _observe(env, state, obs):
+def _observe(env, state, obs, fresh):
     if env == MOUNTAIN_CAR:
         dynamics.mountain_car_observe(state, obs)
+    elif fresh:
+        # gymnasium's reset state is float32, observed with numpy's float32 sin/cos
+        dynamics.acrobot_observe_reset(state, obs)
     else:
         dynamics.acrobot_observe(state, obs)
 
@@ -41,7 +44,7 @@ def _observe(env, state, obs):
 @nb.njit(cache=True)
 def run_episodes(
     env, nips, starts, max_episode_steps, step_budget,
-    agent, params, tiles, rng, returns, lengths,
+    agent, hsh, tiles, rng, returns, lengths,
 ):
     """Run up to ``starts.shape[0]`` episodes from the given start states; returns (episodes, steps).
 
@@ -53,7 +56,7 @@ def run_episodes(
       nips: Acrobot dynamics of Sutton 1996 (True) or the book's (False).
       starts: float64[n, state_dim] start states.
       agent: the tuple from ``agents.sarsa.make_agent_state``.
-      params: uint64[6] hash parameters.
+      hsh: the hash tuple from ``agents.sarsa.tabulate``.
       tiles: the tuple ``TileCoder.kernel_args``.
       rng: uint64[1] agent random state.
       returns, lengths: float64[n] / int64[n] outputs.
@@ -72,9 +75,9 @@ def run_episodes(
     total = 0
     for ep in range(starts.shape[0]):
         state[:] = starts[ep]
-        _observe(env, state, obs)
+        _observe(env, state, obs, True)
         tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
-        a = begin_episode(agent, params, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng)
+        a = begin_episode(agent, hsh, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng)
         ret = 0.0
         t = 0
         while True:
@@ -84,9 +87,9 @@ def run_episodes(
             if terminated:
                 end_episode(agent, r, cur_idx, cur_sgn)
                 break
-            _observe(env, state, obs)
+            _observe(env, state, obs, False)
             tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
-            a = step(agent, params, r, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng)
+            a = step(agent, hsh, r, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng)
             if t >= max_episode_steps or agent[5][I_DIVERGED] != 0:
                 break
             if step_budget >= 0 and total + t >= step_budget:

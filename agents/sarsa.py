@@ -35,9 +35,10 @@ import numpy as np
 
 from features.hashing import Hasher, bucket, sign
 
-__all__ = ["SarsaAgent", "TRACE_THRESHOLD", "DIVERGENCE_LIMIT", "make_agent_state", "LAYOUT_CODES"]
+__all__ = ["SarsaAgent", "TRACE_THRESHOLD", "DIVERGENCE_LIMIT", "TABULATE_LIMIT", "make_agent_state", "tabulate"]
 
 TRACE_THRESHOLD = 1e-4
+TABULATE_LIMIT = 1 << 22
 DIVERGENCE_LIMIT = 1e9
 LAYOUT_CODES = {"per_action": 0, "shared": 1}
 
@@ -76,18 +77,26 @@ def rand_below(rng, n):
 
 
 @nb.njit(cache=True)
-def hash_features(ints, params, ids, k, idx, sgn):
+def hash_features(ints, hsh, ids, k, idx, sgn):
     """Hashed features of every action for the k active state-feature ids: fills idx[a, :k], sgn[a, :k].
 
     Eq. (3)/(4): component i of phi~(s, a) is the sum of sgn[a, j] over j with idx[a, j] = i.
+    ``hsh`` is (params, table_buckets, table_signs); non-empty tables hold h and xi of every key of a
+    small feature space, computed once per trial (``tabulate``), and replace the arithmetic.
     """
+    params, tab_b, tab_s = hsh
     method = ints[I_METHOD]
     m = ints[I_M]
     n_actions = ints[I_ACTIONS]
+    tabulated = tab_b.shape[0] > 0
     if ints[I_SHARED] == 0:
         for j in range(k):
-            b = bucket(method, params, m, ids[j])
-            s = sign(method, params, ids[j])
+            if tabulated:
+                b = tab_b[ids[j]]
+                s = tab_s[ids[j]]
+            else:
+                b = bucket(method, params, m, ids[j])
+                s = sign(method, params, ids[j])
             for a in range(n_actions):
                 idx[a, j] = a * m + b
                 sgn[a, j] = s
@@ -95,8 +104,12 @@ def hash_features(ints, params, ids, k, idx, sgn):
         for a in range(n_actions):
             for j in range(k):
                 key = ids[j] * n_actions + a
-                idx[a, j] = bucket(method, params, m, key)
-                sgn[a, j] = sign(method, params, key)
+                if tabulated:
+                    idx[a, j] = tab_b[key]
+                    sgn[a, j] = tab_s[key]
+                else:
+                    idx[a, j] = bucket(method, params, m, key)
+                    sgn[a, j] = sign(method, params, key)
 
 
 @nb.njit(cache=True, inline="always")
@@ -140,8 +153,17 @@ def clear_traces(tr_idx, tr_pos, tr_n):
 
 
 @nb.njit(cache=True)
-def update_traces(tr_idx, tr_val, tr_pos, tr_n, decay, threshold, idx_a, sgn_a, k, replacing):
-    """e <- decay * e + phi~(s, a) (or e_i <- phi~_i on active buckets when replacing)."""
+def learn(agent, cur_idx, cur_sgn, k, delta):
+    """One SARSA(lambda) update of eq. (2)/(5) along phi~(s, a) = (cur_idx, cur_sgn) with TD error delta.
+
+    e <- gamma lambda e + phi~(s, a) (replacing: e_i <- phi~_i on the buckets phi~ touches), then
+    theta <- theta + (alpha / k) delta e.  Decay and the weight update share one pass over the live
+    traces, which dominates a step's cost; phi~'s own contribution is added after it.
+    """
+    theta, tr_idx, tr_val, tr_pos, tr_n, ints, reals = agent[0], agent[1], agent[2], agent[3], agent[4], agent[5], agent[6]
+    decay = reals[R_GAMMA] * reals[R_LAMBDA]
+    threshold = reals[R_THRESHOLD]
+    step_size = reals[R_ALPHA] / k * delta
     n = tr_n[0]
     if decay == 0.0:
         for i in range(n):
@@ -161,57 +183,44 @@ def update_traces(tr_idx, tr_val, tr_pos, tr_n, decay, threshold, idx_a, sgn_a, 
                     tr_pos[tr_idx[i]] = i
             else:
                 tr_val[i] = v
+                theta[tr_idx[i]] += step_size * v
                 i += 1
+    replacing = ints[I_REPLACING] != 0
     for j in range(k):
-        b = idx_a[j]
+        b = cur_idx[j]
         p = tr_pos[b]
         if p < 0:
-            p = n
-            tr_idx[p] = b
-            tr_val[p] = 0.0
-            tr_pos[b] = p
+            tr_idx[n] = b
+            tr_val[n] = 0.0
+            tr_pos[b] = n
             n += 1
         elif replacing:
+            # undo the decayed value applied above: the trace becomes phi~_b exactly
+            theta[b] -= step_size * tr_val[p]
             tr_val[p] = 0.0
     for j in range(k):
-        tr_val[tr_pos[idx_a[j]]] += sgn_a[j]
+        b = cur_idx[j]
+        tr_val[tr_pos[b]] += cur_sgn[j]
+        theta[b] += step_size * cur_sgn[j]
     tr_n[0] = n
 
 
 @nb.njit(cache=True)
-def apply_traces(theta, tr_idx, tr_val, tr_n, step):
-    """theta <- theta + step * e over the live traces."""
-    for i in range(tr_n[0]):
-        theta[tr_idx[i]] += step * tr_val[i]
-
-
-@nb.njit(cache=True)
-def learn(agent, cur_idx, cur_sgn, k, delta):
-    """One SARSA(lambda) update of eq. (2)/(5) along phi~(s, a) = (cur_idx, cur_sgn) with TD error delta."""
-    theta, tr_idx, tr_val, tr_pos, tr_n, ints, reals = agent[0], agent[1], agent[2], agent[3], agent[4], agent[5], agent[6]
-    update_traces(
-        tr_idx, tr_val, tr_pos, tr_n, reals[R_GAMMA] * reals[R_LAMBDA], reals[R_THRESHOLD],
-        cur_idx, cur_sgn, k, ints[I_REPLACING] != 0,
-    )
-    apply_traces(theta, tr_idx, tr_val, tr_n, reals[R_ALPHA] / k * delta)
-
-
-@nb.njit(cache=True)
-def begin_episode(agent, params, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
+def begin_episode(agent, hsh, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
     """Start an episode at state features ``ids[:k]``: clear traces, pick a_0; returns a_0."""
     ints, reals = agent[5], agent[6]
     clear_traces(agent[1], agent[3], agent[4])
-    hash_features(ints, params, ids, k, idx, sgn)
+    hash_features(ints, hsh, ids, k, idx, sgn)
     a = select_action(agent[0], idx, sgn, k, ints[I_ACTIONS], reals[R_EPSILON], rng, q)
     _set_current(ints, reals, idx, sgn, q, k, a, cur_idx, cur_sgn)
     return a
 
 
 @nb.njit(cache=True)
-def step(agent, params, reward, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
+def step(agent, hsh, reward, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
     """Observe r_t and the non-terminal s_{t+1} (features ``ids[:k]``): choose a_{t+1}, learn; returns it."""
     theta, ints, reals = agent[0], agent[5], agent[6]
-    hash_features(ints, params, ids, k, idx, sgn)
+    hash_features(ints, hsh, ids, k, idx, sgn)
     a = select_action(theta, idx, sgn, k, ints[I_ACTIONS], reals[R_EPSILON], rng, q)
     if ints[I_LEARNING] != 0:
         delta = reward + reals[R_GAMMA] * q[a] - reals[R_QCUR]
@@ -289,6 +298,17 @@ def make_agent_state(
     return (theta, tr_idx, tr_val, tr_pos, tr_n, ints, reals)
 
 
+def tabulate(hasher: Hasher, n_keys: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``hsh`` tuple the kernels take: (params, h of keys 0..n_keys-1, xi of the same).
+
+    A trial's hash function is fixed, so for a small feature space (tile coding: 810 keys on Mountain
+    Car, 62,208 on Acrobot) each key is hashed once here rather than at every step.  ``n_keys=0``
+    leaves the tables empty and the kernels hash on the fly (e.g. Atari's 569,856,000 features).
+    """
+    keys = np.arange(n_keys, dtype=np.int64)
+    return hasher.params, hasher.buckets(keys), hasher.signs(keys)
+
+
 class SarsaAgent:
     """Hashed linear SARSA(lambda) with a Dopamine-style interface over sparse feature ids.
 
@@ -304,6 +324,8 @@ class SarsaAgent:
     :param hasher: the hash function (method, m, seed).
     :param max_active: the largest number of active features per state.
     :param seed: seed of the agent's own random stream (exploration and tie-breaking).
+    :param n_state_features: size of the state-feature space, if finite; when the keys it implies
+        number at most ``TABULATE_LIMIT``, h and xi are tabulated once instead of computed per step.
     """
 
     def __init__(
@@ -320,9 +342,12 @@ class SarsaAgent:
         epsilon: float,
         replacing: bool = False,
         trace_threshold: float = TRACE_THRESHOLD,
+        n_state_features: int | None = None,
     ) -> None:
         self.hasher = hasher
         self.n_actions = int(n_actions)
+        n_keys = None if n_state_features is None else n_state_features * (n_actions if layout == "shared" else 1)
+        self.hsh = tabulate(hasher, n_keys if n_keys is not None and n_keys <= TABULATE_LIMIT else 0)
         self.state = make_agent_state(
             n_actions, hasher, layout=layout, alpha=alpha, gamma=gamma, lambda_=lambda_,
             epsilon=epsilon, replacing=replacing, trace_threshold=trace_threshold,
@@ -349,12 +374,12 @@ class SarsaAgent:
 
     def begin_episode(self, ids: np.ndarray) -> int:
         ids = np.ascontiguousarray(ids, dtype=np.int64)
-        return int(begin_episode(self.state, self.hasher.params, ids, ids.shape[0], self.idx, self.sgn,
+        return int(begin_episode(self.state, self.hsh, ids, ids.shape[0], self.idx, self.sgn,
                                  self.q, self.cur_idx, self.cur_sgn, self.rng))
 
     def step(self, reward: float, ids: np.ndarray) -> int:
         ids = np.ascontiguousarray(ids, dtype=np.int64)
-        return int(step(self.state, self.hasher.params, float(reward), ids, ids.shape[0], self.idx, self.sgn,
+        return int(step(self.state, self.hsh, float(reward), ids, ids.shape[0], self.idx, self.sgn,
                         self.q, self.cur_idx, self.cur_sgn, self.rng))
 
     def end_episode(self, reward: float) -> None:
@@ -371,5 +396,5 @@ class SarsaAgent:
         k = ids.shape[0]
         idx = np.zeros((self.n_actions, k), dtype=np.int64)
         sgn = np.zeros((self.n_actions, k), dtype=np.float64)
-        hash_features(self.state[5], self.hasher.params, ids, k, idx, sgn)
+        hash_features(self.state[5], self.hsh, ids, k, idx, sgn)
         return np.array([q_value(self.theta, idx[a], sgn[a], k) for a in range(self.n_actions)])

@@ -76,7 +76,7 @@ def run_trial(config: TrialConfig, progress: Progress | None = None) -> TrialRes
     agent = SarsaAgent(
         spec.n_actions, hasher, coder.tilings, seed=derive_seed(config.seed, "agent"), layout=config.layout,
         alpha=config.alpha, gamma=config.gamma, lambda_=config.lambda_, epsilon=config.epsilon,
-        replacing=config.traces == "replacing",
+        replacing=config.traces == "replacing", n_state_features=coder.n_features,
     )
     env_seed = derive_seed(config.seed, "env")
     runner = _Compiled(spec, coder, agent, env_seed, config) if path == "compiled" else _Generic(
@@ -126,7 +126,7 @@ class _Compiled:
             remaining = -1 if budget < 0 else budget - steps
             ran, took = run_episodes(
                 self.spec.compiled, self.nips, self._starts(n), self.config.max_episode_steps, remaining,
-                a.state, a.hasher.params, self.coder.kernel_args, a.rng, returns[done:done + n], lengths[done:done + n],
+                a.state, a.hsh, self.coder.kernel_args, a.rng, returns[done:done + n], lengths[done:done + n],
             )
             done += ran
             steps += took

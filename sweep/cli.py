@@ -13,8 +13,15 @@ import sys
 COMMANDS = ("sweep.trial_cmd",)
 
 
+class Parser(argparse.ArgumentParser):
+    """Usage errors are one line naming the argument, and exit with code 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="sweep",
         description="Hashed linear SARSA(lambda) (standard vs tug-of-war hashing): trials, sweeps, reports.",
     )

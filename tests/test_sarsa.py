@@ -53,13 +53,16 @@ def _dense_sarsa(episodes, actions, hasher, n_actions, layout, alpha, gamma, lam
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("layout", ["per_action", "shared"])
 @pytest.mark.parametrize("replacing", [False, True])
-def test_kernels_match_dense_sarsa_lambda(method, layout, replacing):
+@pytest.mark.parametrize("tabulated", [False, True])
+def test_kernels_match_dense_sarsa_lambda(method, layout, replacing, tabulated):
     n_actions, k = 3, 4
     m = N_IDS * (n_actions if layout == "shared" else 1) if method == "none" else 7
     hasher = Hasher(method, m, seed=5)
     alpha, gamma, lam = 0.3, 0.95, 0.8
     agent = SarsaAgent(n_actions, hasher, k, seed=9, layout=layout, alpha=alpha, gamma=gamma, lambda_=lam,
-                       epsilon=0.3, replacing=replacing, trace_threshold=0.0)
+                       epsilon=0.3, replacing=replacing, trace_threshold=0.0,
+                       n_state_features=N_IDS if tabulated else None)
+    assert (agent.hsh[1].size > 0) == tabulated
     episodes = _random_episodes(4, 12, k, seed=2)
     actions = []
     for ep in episodes:
