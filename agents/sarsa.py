@@ -160,7 +160,7 @@ def learn(agent, cur_idx, cur_sgn, k, delta):
     theta <- theta + (alpha / k) delta e.  Decay and the weight update share one pass over the live
     traces, which dominates a step's cost; phi~'s own contribution is added after it.
     """
-    theta, tr_idx, tr_val, tr_pos, tr_n, ints, reals = agent[0], agent[1], agent[2], agent[3], agent[4], agent[5], agent[6]
+    theta, tr_idx, tr_val, tr_pos, tr_n, ints, reals = agent
     decay = reals[R_GAMMA] * reals[R_LAMBDA]
     threshold = reals[R_THRESHOLD]
     step_size = reals[R_ALPHA] / k * delta
