@@ -166,25 +166,28 @@ def learn(agent, cur_idx, cur_sgn, k, delta):
     step_size = reals[R_ALPHA] / k * delta
     n = tr_n[0]
     if decay == 0.0:
+        # SARSA(0): e = phi~(s, a) exactly (replacing or not), so no trace list is kept.
         for i in range(n):
             tr_pos[tr_idx[i]] = -1
-        n = 0
-    else:
-        i = 0
-        while i < n:
-            v = tr_val[i] * decay
-            if abs(v) < threshold:
-                # swap-remove keeps the live list dense
-                tr_pos[tr_idx[i]] = -1
-                n -= 1
-                if i < n:
-                    tr_idx[i] = tr_idx[n]
-                    tr_val[i] = tr_val[n]
-                    tr_pos[tr_idx[i]] = i
-            else:
-                tr_val[i] = v
-                theta[tr_idx[i]] += step_size * v
-                i += 1
+        tr_n[0] = 0
+        for j in range(k):
+            theta[cur_idx[j]] += step_size * cur_sgn[j]
+        return
+    i = 0
+    while i < n:
+        v = tr_val[i] * decay
+        if abs(v) < threshold:
+            # swap-remove keeps the live list dense
+            tr_pos[tr_idx[i]] = -1
+            n -= 1
+            if i < n:
+                tr_idx[i] = tr_idx[n]
+                tr_val[i] = tr_val[n]
+                tr_pos[tr_idx[i]] = i
+        else:
+            tr_val[i] = v
+            theta[tr_idx[i]] += step_size * v
+            i += 1
     replacing = ints[I_REPLACING] != 0
     for j in range(k):
         b = cur_idx[j]

@@ -1,0 +1,189 @@
+"""``sweep bias``: Figure 1, the bias and MSE of hashed value estimates along one trajectory (Sec. 4.1).
+
+    sweep bias --env MountainCar-v0 [--hash-functions 1000000] [--steps 1000] [--m 100] [--alpha 0.01]
+               [--out DIR] [--address ADDR] [--tracking-uri URI]
+
+Hash functions run in chunks of ``agents.bias.CHUNK``. Without ``--address`` every chunk runs in this
+process on all cores (numba threads). With ``--address`` (or ``RAY_ADDRESS``) the chunks are Ray tasks
+on that cluster. Writes ``DIR/bias.csv`` (step, method, bias, mse, n) and ``DIR/bias.png``, and logs
+both to MLflow when a tracking URI is given (``--tracking-uri`` or ``MLFLOW_TRACKING_URI``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from agents.bias import BIAS_METHODS, CHUNK, Trajectory, full_vector_values, generate_trajectory, run_chunk
+from agents.config import ConfigError
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("bias", help="Figure 1: bias and MSE of hashed value estimates",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="MountainCar-v0", help="MountainCar-v0 or Acrobot-v1 (default: %(default)s)")
+    p.add_argument("--hash-functions", type=int, default=1_000_000, help="random hash functions (default: %(default)s)")
+    p.add_argument("--steps", type=int, default=1000, help="trajectory length (default: %(default)s)")
+    p.add_argument("--m", type=int, default=100, help="hash table size per action (default: %(default)s)")
+    p.add_argument("--alpha", type=float, default=0.01, help="step size / active features (default: %(default)s)")
+    p.add_argument("--gamma", type=float, default=1.0, help="discount (default: %(default)s)")
+    p.add_argument("--epsilon", type=float, default=0.1, help="exploration of the trajectory (default: %(default)s)")
+    p.add_argument("--layout", default="per_action", choices=("per_action", "shared"), help="(default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the trajectory and hash functions (default: 0)")
+    p.add_argument("--out", default="out/bias", help="output directory (default: %(default)s)")
+    p.add_argument("--address", default=os.environ.get("RAY_ADDRESS"), help="Ray cluster address (default: local)")
+    p.add_argument("--tracking-uri", default=os.environ.get("MLFLOW_TRACKING_URI"), help="MLflow store (default: none)")
+    p.set_defaults(func=run, _parser=p)
+
+
+def _validate(args: argparse.Namespace) -> None:
+    checks = [
+        ("--hash-functions", args.hash_functions >= 1, "must be >= 1"),
+        ("--steps", args.steps >= 1, "must be >= 1"),
+        ("--m", args.m >= 1, "must be >= 1"),
+        ("--alpha", args.alpha >= 0, "must be >= 0"),
+        ("--gamma", 0 <= args.gamma <= 1, "must be in [0, 1]"),
+        ("--epsilon", 0 <= args.epsilon <= 1, "must be in [0, 1]"),
+        ("--env", args.env in ("MountainCar-v0", "Acrobot-v1"), "must be MountainCar-v0 or Acrobot-v1"),
+    ]
+    for flag, ok, reason in checks:
+        if not ok:
+            args._parser.error(f"{flag}: {reason}")
+
+
+def compute(traj: Trajectory, q_full: np.ndarray, args: argparse.Namespace, progress=None) -> np.ndarray:
+    """Sums [2 methods, 2, T] over all hash functions, chunk by chunk, locally or on Ray."""
+    per_action = args.layout == "per_action"
+    n_chunks = (args.hash_functions + CHUNK - 1) // CHUNK
+    chunks = [(c, min(CHUNK, args.hash_functions - c * CHUNK)) for c in range(n_chunks)]
+    total = np.zeros((2, 2, traj.steps))
+    done = 0
+    if args.address:
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(address=args.address, log_to_driver=False)
+        task = ray.remote(num_cpus=1)(_ray_chunk)
+        traj_ref, q_ref = ray.put(traj), ray.put(q_full)
+        pending = {task.remote(traj_ref, args.seed, c, n, args.m, args.alpha, args.gamma, q_ref, per_action): n
+                   for c, n in chunks}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            total += ray.get(ready[0])
+            done += pending.pop(ready[0])
+            if progress:
+                progress(done, args.hash_functions)
+        return total
+    for c, n in chunks:
+        total += run_chunk(traj, args.seed, c, n, args.m, args.alpha, args.gamma, q_full, per_action)
+        done += n
+        if progress:
+            progress(done, args.hash_functions)
+    return total
+
+
+def _ray_chunk(traj, seed, chunk, count, m, alpha, gamma, q_full, per_action):
+    import numba
+
+    numba.set_num_threads(1)  # one Ray CPU per task
+    return run_chunk(traj, seed, chunk, count, m, alpha, gamma, q_full, per_action, threads=1)
+
+
+def to_frame(sums: np.ndarray, n: int):
+    import pandas as pd
+
+    frames = []
+    steps = np.arange(sums.shape[2])
+    for i, method in enumerate(BIAS_METHODS):
+        frames.append(pd.DataFrame({"step": steps, "method": method, "bias": np.abs(sums[i, 0] / n),
+                                    "mse": sums[i, 1] / n, "n": n}))
+    return pd.concat(frames, ignore_index=True)
+
+
+def plot(frame, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
+    styles = {"standard": dict(color="tab:red", label="standard hashing"),
+              "tug_of_war": dict(color="tab:blue", label="tug-of-war hashing")}
+    for ax, col, label in zip(axes, ("bias", "mse"), ("|E[Q^ - Q]| (bias)", "E[(Q^ - Q)^2] (MSE)"), strict=True):
+        for method, sub in frame.groupby("method"):
+            sub = sub[sub[col] > 0]  # step 0 is exact (all weights zero), and log scale cannot show 0
+            ax.plot(sub["step"], sub[col], **styles[method])
+            if col == "bias":
+                # below its standard error a |mean| cannot be told apart from zero
+                se = np.sqrt(np.maximum(sub["mse"] - sub["bias"] ** 2, 0) / sub["n"])
+                ax.plot(sub["step"], se, ls=":", lw=1, color=styles[method]["color"],
+                        label=f"{styles[method]['label']}: standard error")
+        ax.set_yscale("log")
+        ax.set_xlabel("step")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    _validate(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    try:
+        traj = generate_trajectory(args.env, args.steps, alpha=args.alpha, gamma=args.gamma, epsilon=args.epsilon,
+                                   seed=args.seed)
+    except ConfigError as err:
+        args._parser.error(f"--{err.key}: {err.reason}")
+    q_full = full_vector_values(traj, args.alpha, args.gamma, args.layout == "per_action")
+
+    def progress(done: int, total: int) -> None:
+        rate = done / max(time.perf_counter() - t0, 1e-9)
+        sys.stderr.write(f"\r{done:,}/{total:,} hash functions  {rate:,.0f}/s  ETA {(total - done) / rate:.0f}s")
+        sys.stderr.flush()
+
+    sums = compute(traj, q_full, args, progress)
+    sys.stderr.write("\n")
+    frame = to_frame(sums, args.hash_functions)
+    frame.to_csv(out / "bias.csv", index=False)
+    title = (f"{args.env}: {args.steps} steps, m = {args.m}, alpha = {args.alpha}, "
+             f"{args.hash_functions:,} hash functions")
+    plot(frame, out / "bias.png", title)
+    means = frame.groupby("method")[["bias", "mse"]].mean()
+    summary = {
+        "env": args.env, "hash_functions": args.hash_functions, "steps": args.steps, "m": args.m,
+        "alpha": args.alpha, "seconds": round(time.perf_counter() - t0, 2),
+        "final_full_value": float(q_full[-1]),
+        "mean_bias": means["bias"].to_dict(), "mean_mse": means["mse"].to_dict(),
+        "bias_ratio_standard_over_tug_of_war": float(means.loc["standard", "bias"] / means.loc["tug_of_war", "bias"]),
+        "out": str(out),
+    }
+    if args.tracking_uri:
+        _log_mlflow(args, out, summary)
+    print(json.dumps(summary))
+    return 0
+
+
+def _log_mlflow(args: argparse.Namespace, out: Path, summary: dict) -> None:
+    import mlflow
+
+    mlflow.set_tracking_uri(args.tracking_uri)
+    mlflow.set_experiment("bias")
+    with mlflow.start_run(run_name=f"bias-{args.env}"):
+        mlflow.log_params({k: getattr(args, k) for k in ("env", "hash_functions", "steps", "m", "alpha", "gamma",
+                                                          "epsilon", "layout", "seed")})
+        mlflow.log_metrics({f"mean_bias_{k}": v for k, v in summary["mean_bias"].items()}
+                           | {f"mean_mse_{k}": v for k, v in summary["mean_mse"].items()}
+                           | {"bias_ratio": summary["bias_ratio_standard_over_tug_of_war"]})
+        mlflow.log_artifact(str(out / "bias.csv"))
+        mlflow.log_artifact(str(out / "bias.png"))
