@@ -130,7 +130,7 @@ def _replay(agent, ids, actions, rewards, terminal, key_b, key_s, per_action, m,
 def _features(local_ids, a, key_b, key_s, per_action, m, n_actions, idx, sgn):
     for j in range(local_ids.shape[0]):
         if per_action:
-            idx[j] = a * m + key_b[local_ids[j]]
+            idx[j] = key_b[local_ids[j]] * n_actions + a
             sgn[j] = key_s[local_ids[j]]
         else:
             key = local_ids[j] * n_actions + a

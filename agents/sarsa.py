@@ -11,13 +11,16 @@ For a transition (s, a, r, s', a') with hashed features phi~ (eq. 3 or 4):
 
 Traces are sparse: a list of (bucket, value) pairs plus a bucket -> slot map, so a step costs
 O(live traces + k * n_actions), never O(m).  Traces whose magnitude falls below
-``TRACE_THRESHOLD`` are dropped (with gamma * lambda = 0.9 a unit trace lives ~87 steps).
+``TRACE_THRESHOLD`` = 0.01 are dropped, the cut-off of Sutton's reference tile-coding SARSA(lambda)
+code (with gamma * lambda = 0.9 a unit trace lives 44 steps); the update pass over live traces is
+most of a step's cost, so the cut-off sets the speed.
 
 Action layouts, and what m means under each:
 
 * ``per_action`` (default): one table of m weights per action, memory m * n_actions.  A state
-  feature x of action a lives at ``a * m + h(x)`` with sign xi(x): every action sees the same
-  hash function, and collisions happen only between state features.
+  feature x of action a lives at ``h(x) * n_actions + a`` with sign xi(x): every action sees the
+  same hash function, and collisions happen only between state features.  The weights of all
+  actions for one bucket are adjacent, so Q(s, .) for every action reads k contiguous rows.
 * ``shared``: one table of m weights in all, memory m.  The key is ``x * n_actions + a``, so
   state features of different actions can collide too.
 
@@ -37,7 +40,7 @@ from features.hashing import Hasher, bucket, sign
 
 __all__ = ["SarsaAgent", "TRACE_THRESHOLD", "DIVERGENCE_LIMIT", "TABULATE_LIMIT", "make_agent_state", "tabulate"]
 
-TRACE_THRESHOLD = 1e-4
+TRACE_THRESHOLD = 0.01
 TABULATE_LIMIT = 1 << 22
 DIVERGENCE_LIMIT = 1e9
 LAYOUT_CODES = {"per_action": 0, "shared": 1}
@@ -76,7 +79,7 @@ def rand_below(rng, n):
     return np.int64(rand_uniform(rng) * n)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def hash_features(ints, hsh, ids, k, idx, sgn):
     """Hashed features of every action for the k active state-feature ids: fills idx[a, :k], sgn[a, :k].
 
@@ -98,7 +101,7 @@ def hash_features(ints, hsh, ids, k, idx, sgn):
                 b = bucket(method, params, m, ids[j])
                 s = sign(method, params, ids[j])
             for a in range(n_actions):
-                idx[a, j] = a * m + b
+                idx[a, j] = b * n_actions + a
                 sgn[a, j] = s
     else:
         for a in range(n_actions):
@@ -121,7 +124,7 @@ def q_value(theta, idx_a, sgn_a, k):
     return q
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def select_action(theta, idx, sgn, k, n_actions, epsilon, rng, q):
     """Epsilon-greedy action from Q(s, .), ties broken uniformly at random; fills q[:n_actions]."""
     for a in range(n_actions):
@@ -145,14 +148,14 @@ def select_action(theta, idx, sgn, k, n_actions, epsilon, rng, q):
     return 0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def clear_traces(tr_idx, tr_pos, tr_n):
     for i in range(tr_n[0]):
         tr_pos[tr_idx[i]] = -1
     tr_n[0] = 0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def learn(agent, cur_idx, cur_sgn, k, delta):
     """One SARSA(lambda) update of eq. (2)/(5) along phi~(s, a) = (cur_idx, cur_sgn) with TD error delta.
 
@@ -208,7 +211,7 @@ def learn(agent, cur_idx, cur_sgn, k, delta):
     tr_n[0] = n
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def begin_episode(agent, hsh, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
     """Start an episode at state features ``ids[:k]``: clear traces, pick a_0; returns a_0."""
     ints, reals = agent[5], agent[6]
@@ -219,7 +222,7 @@ def begin_episode(agent, hsh, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
     return a
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def step(agent, hsh, reward, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
     """Observe r_t and the non-terminal s_{t+1} (features ``ids[:k]``): choose a_{t+1}, learn; returns it."""
     theta, ints, reals = agent[0], agent[5], agent[6]
@@ -235,7 +238,7 @@ def step(agent, hsh, reward, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
     return a
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def end_episode(agent, reward, cur_idx, cur_sgn):
     """Observe the final reward at a terminal state: delta = r - Q(s, a)."""
     ints, reals = agent[5], agent[6]

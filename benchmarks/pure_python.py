@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import random
-import time
 
 import gymnasium as gym
 import numpy as np
@@ -84,7 +83,7 @@ class PurePythonSarsa:
             decay = self.gamma * self.lambda_
             for key in list(traces):
                 traces[key] *= decay
-                if abs(traces[key]) < 1e-4:
+                if abs(traces[key]) < 0.01:
                     del traces[key]
             for h, s in feats:
                 traces[(a, h)] = traces.get((a, h), 0.0) + s
@@ -93,13 +92,3 @@ class PurePythonSarsa:
             if terminated or truncated:
                 return steps
             feats, a = nfeats, na
-
-
-def steps_per_second(hashing: str, m: int, seconds: float, seed: int = 0) -> tuple[float, int]:
-    """Run whole episodes for about ``seconds``; returns (steps/s, steps)."""
-    agent = PurePythonSarsa(hashing, m, seed=seed)
-    steps = 0
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        steps += agent.episode()
-    return steps / (time.perf_counter() - t0), steps

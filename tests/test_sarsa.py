@@ -22,7 +22,7 @@ def _dense_phi(hasher: Hasher, ids, a: int, n_actions: int, layout: str) -> tupl
     m = hasher.m
     size = m * n_actions if layout == "per_action" else m
     keys = np.asarray(ids) if layout == "per_action" else np.asarray(ids) * n_actions + a
-    buckets = hasher.buckets(keys) + (a * m if layout == "per_action" else 0)
+    buckets = hasher.buckets(keys) * n_actions + a if layout == "per_action" else hasher.buckets(keys)
     phi = np.zeros(size)
     np.add.at(phi, buckets, hasher.signs(keys))
     return phi, np.unique(buckets)
@@ -81,14 +81,14 @@ def test_greedy_action_follows_q_and_ties_are_broken_at_random():
     agent = SarsaAgent(4, hasher, 2, seed=1, alpha=0.5, gamma=1.0, lambda_=0.0, epsilon=0.0)
     picks = {agent.begin_episode(np.array([1, 2])) for _ in range(200)}
     assert picks == {0, 1, 2, 3}  # all-zero weights: every action ties
-    agent.theta[2 * N_IDS + 1] = 1.0  # action 2, feature 1
+    agent.theta[1 * 4 + 2] = 1.0  # feature 1, action 2
     assert {agent.begin_episode(np.array([1, 2])) for _ in range(50)} == {2}
     np.testing.assert_array_equal(agent.q_values(np.array([1, 2])), [0.0, 0.0, 1.0, 0.0])
 
 
 def test_traces_stay_sparse_and_bounded():
-    """With gamma*lambda = 0.9 and threshold 1e-4 a unit trace lives 88 steps (0.9^88 < 1e-4), so about 88 k
-    traces are live.  A bucket hit twice holds at most ~2 and lives <= 95 steps, hence the bound 95 k."""
+    """With gamma*lambda = 0.9 and threshold 0.01 a unit trace lives 44 steps (0.9^44 < 0.01), so about 44 k
+    traces are live.  A bucket hit twice holds at most ~2 and lives <= 51 steps, hence the bound 51 k."""
     k = 5
     hasher = Hasher("tug_of_war", 100_000, 1)
     agent = SarsaAgent(3, hasher, k, seed=0, alpha=0.01, gamma=1.0, lambda_=0.9, epsilon=0.1)
@@ -98,8 +98,8 @@ def test_traces_stay_sparse_and_bounded():
     for _ in range(2000):
         agent.step(-1.0, rng.choice(10**6, k, replace=False))
         most = max(most, agent.live_traces)
-    assert 0 < most <= 95 * k
-    assert most >= 80 * k  # with fresh random features nearly every step adds k new traces
+    assert 0 < most <= 51 * k
+    assert most >= 40 * k  # with fresh random features nearly every step adds k new traces
 
 
 def test_divergence_stops_learning_without_nans():
