@@ -28,7 +28,7 @@ from agents.config import TrialConfig, derive_seed
 from agents.envs import make_env, observe, reset
 from agents.sarsa import SarsaAgent, learn, make_agent_state, q_value
 from agents.trial import build
-from features.hashing import MERSENNE_P, STANDARD, TUG_OF_WAR, Hasher, bucket, sign
+from features.hashing import MERSENNE_P, STANDARD, TUG_OF_WAR, Hasher, bucket, sign, with_modulus
 
 __all__ = ["Trajectory", "generate_trajectory", "full_vector_values", "chunk_params", "bias_sums", "BIAS_METHODS"]
 
@@ -121,7 +121,7 @@ def _replay(agent, ids, actions, rewards, terminal, key_b, key_s, per_action, m,
             delta = rewards[t] - q
         else:
             delta = rewards[t] + gamma * q_value(theta, nxt_idx, nxt_sgn, k) - q
-        learn(agent, cur_idx, cur_sgn, k, delta)
+        learn(agent, cur_idx, cur_sgn, k, k, delta)
         cur_idx[:] = nxt_idx
         cur_sgn[:] = nxt_sgn
 
@@ -157,7 +157,7 @@ def bias_sums(params, local_ids, uniq, actions, rewards, terminal, q_full, n_act
         q_hat = np.empty(T, dtype=np.float64)
         agent = (
             np.zeros(size), np.zeros(size, dtype=np.int64), np.zeros(size), np.full(size, -1, dtype=np.int64),
-            np.zeros(1, dtype=np.int64), np.zeros(9, dtype=np.int64),
+            np.zeros(1, dtype=np.int64), np.zeros(10, dtype=np.int64),
             np.array([alpha, gamma, 0.0, 0.0, 0.0, 0.0, np.inf]),
         )
         for i in range(blk, H, n_blocks):
@@ -202,5 +202,5 @@ def run_chunk(traj: Trajectory, seed: int, chunk: int, count: int, m: int, alpha
     """Sums for hash functions [chunk * CHUNK, chunk * CHUNK + count): float64[2, 2, T]."""
     uniq, local = localise(traj)
     n_blocks = max(1, min(count, (threads or nb.get_num_threads()) * 4))
-    return bias_sums(chunk_params(seed, chunk, count), local, uniq, traj.actions, traj.rewards, traj.terminal,
+    return bias_sums(with_modulus(chunk_params(seed, chunk, count), m), local, uniq, traj.actions, traj.rewards, traj.terminal,
                      q_full, traj.n_actions, m, per_action, alpha, gamma, n_blocks)

@@ -75,6 +75,9 @@ class TrialConfig:
     :param layout: ``per_action`` (default) or ``shared``; see ``m``.
     :param max_episode_steps: episode cap (5,000 in the paper).
     :param max_steps: optional budget of agent steps over all training episodes.
+    :param max_frames: optional budget of emulator frames over all training episodes (Atari; 5 per step).
+    :param protocol: Atari protocol, ``paper`` (frame skip 5, no sticky actions, 18 actions, 18,000-frame
+        episodes) or ``machado2018`` (the same with sticky actions 0.25); see ``agents.atari``.
     :param path: ``auto`` (compiled where available), ``compiled`` or ``generic``.
     :param env_kwargs: extra keyword arguments for ``gymnasium.make`` (e.g. ``book_or_nips``).
     """
@@ -98,6 +101,8 @@ class TrialConfig:
     layout: str = "per_action"
     max_episode_steps: int = 5000
     max_steps: int | None = None
+    max_frames: int | None = None
+    protocol: str = "paper"
     path: str = "auto"
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 
@@ -140,6 +145,10 @@ class TrialConfig:
         _check_int("max_episode_steps", self.max_episode_steps, 1)
         if self.max_steps is not None:
             _check_int("max_steps", self.max_steps, 1)
+        if self.max_frames is not None:
+            _check_int("max_frames", self.max_frames, 1)
+        if self.protocol not in ("paper", "machado2018"):
+            raise ConfigError("protocol", f"must be paper or machado2018; got {self.protocol!r}")
         if self.path not in ("auto", "compiled", "generic"):
             raise ConfigError("path", f"must be auto, compiled or generic; got {self.path!r}")
 
@@ -188,6 +197,7 @@ class TrialResult:
     path: str
     n_features: int
     diverged_episode: int | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def steps_per_second(self) -> float:
@@ -216,6 +226,7 @@ class TrialResult:
             "eval_return_mean": _mean_or_none(self.eval_returns),
             "eval_length_mean": _mean_or_none(self.eval_lengths),
             "path": self.path,
+            **self.extra,
         }
 
 

@@ -46,7 +46,9 @@ DIVERGENCE_LIMIT = 1e9
 LAYOUT_CODES = {"per_action": 0, "shared": 1}
 
 # Slots of the int64 ``ints`` vector of an agent state.
-I_METHOD, I_M, I_SHARED, I_ACTIONS, I_K, I_REPLACING, I_ACTION, I_DIVERGED, I_LEARNING = range(9)
+# I_K: entries of the current phi~(s, a) list; I_NORM: active features k of phi(s), which alpha is divided by
+# (the two differ where a list aggregates features that share a bucket, as on Atari).
+I_METHOD, I_M, I_SHARED, I_ACTIONS, I_K, I_REPLACING, I_ACTION, I_DIVERGED, I_LEARNING, I_NORM = range(10)
 # Slots of the float64 ``reals`` vector.
 R_ALPHA, R_GAMMA, R_LAMBDA, R_EPSILON, R_QCUR, R_THRESHOLD, R_LIMIT = range(7)
 
@@ -126,9 +128,15 @@ def q_value(theta, idx_a, sgn_a, k):
 
 @nb.njit(cache=True, inline="always")
 def select_action(theta, idx, sgn, k, n_actions, epsilon, rng, q):
-    """Epsilon-greedy action from Q(s, .), ties broken uniformly at random; fills q[:n_actions]."""
+    """Epsilon-greedy action from Q(s, .) of hashed features idx/sgn [n_actions, k]; fills q."""
     for a in range(n_actions):
         q[a] = q_value(theta, idx[a], sgn[a], k)
+    return epsilon_greedy(q, n_actions, epsilon, rng)
+
+
+@nb.njit(cache=True, inline="always")
+def epsilon_greedy(q, n_actions, epsilon, rng):
+    """A uniformly random action with probability epsilon, else argmax_a q[a] with ties broken at random."""
     if epsilon > 0.0 and rand_uniform(rng) < epsilon:
         return rand_below(rng, n_actions)
     best = q[0]
@@ -156,8 +164,10 @@ def clear_traces(tr_idx, tr_pos, tr_n):
 
 
 @nb.njit(cache=True, inline="always")
-def learn(agent, cur_idx, cur_sgn, k, delta):
-    """One SARSA(lambda) update of eq. (2)/(5) along phi~(s, a) = (cur_idx, cur_sgn) with TD error delta.
+def learn(agent, cur_idx, cur_sgn, n, k, delta):
+    """One SARSA(lambda) update of eq. (2)/(5) along phi~(s, a) = (cur_idx, cur_sgn)[:n] with TD error delta.
+
+    k is the number of active features of phi(s, a), which alpha is divided by (Sec. 4.2.1).
 
     e <- gamma lambda e + phi~(s, a) (replacing: e_i <- phi~_i on the buckets phi~ touches), then
     theta <- theta + (alpha / k) delta e.  Decay and the weight update share one pass over the live
@@ -167,48 +177,48 @@ def learn(agent, cur_idx, cur_sgn, k, delta):
     decay = reals[R_GAMMA] * reals[R_LAMBDA]
     threshold = reals[R_THRESHOLD]
     step_size = reals[R_ALPHA] / k * delta
-    n = tr_n[0]
+    live = tr_n[0]
     if decay == 0.0:
         # SARSA(0): e = phi~(s, a) exactly (replacing or not), so no trace list is kept.
-        for i in range(n):
+        for i in range(live):
             tr_pos[tr_idx[i]] = -1
         tr_n[0] = 0
-        for j in range(k):
+        for j in range(n):
             theta[cur_idx[j]] += step_size * cur_sgn[j]
         return
     i = 0
-    while i < n:
+    while i < live:
         v = tr_val[i] * decay
         if abs(v) < threshold:
             # swap-remove keeps the live list dense
             tr_pos[tr_idx[i]] = -1
-            n -= 1
-            if i < n:
-                tr_idx[i] = tr_idx[n]
-                tr_val[i] = tr_val[n]
+            live -= 1
+            if i < live:
+                tr_idx[i] = tr_idx[live]
+                tr_val[i] = tr_val[live]
                 tr_pos[tr_idx[i]] = i
         else:
             tr_val[i] = v
             theta[tr_idx[i]] += step_size * v
             i += 1
     replacing = ints[I_REPLACING] != 0
-    for j in range(k):
+    for j in range(n):
         b = cur_idx[j]
         p = tr_pos[b]
         if p < 0:
-            tr_idx[n] = b
-            tr_val[n] = 0.0
-            tr_pos[b] = n
-            n += 1
+            tr_idx[live] = b
+            tr_val[live] = 0.0
+            tr_pos[b] = live
+            live += 1
         elif replacing:
             # undo the decayed value applied above: the trace becomes phi~_b exactly
             theta[b] -= step_size * tr_val[p]
             tr_val[p] = 0.0
-    for j in range(k):
+    for j in range(n):
         b = cur_idx[j]
         tr_val[tr_pos[b]] += cur_sgn[j]
         theta[b] += step_size * cur_sgn[j]
-    tr_n[0] = n
+    tr_n[0] = live
 
 
 @nb.njit(cache=True, inline="always")
@@ -230,7 +240,7 @@ def step(agent, hsh, reward, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng):
     a = select_action(theta, idx, sgn, k, ints[I_ACTIONS], reals[R_EPSILON], rng, q)
     if ints[I_LEARNING] != 0:
         delta = reward + reals[R_GAMMA] * q[a] - reals[R_QCUR]
-        learn(agent, cur_idx, cur_sgn, ints[I_K], delta)
+        learn(agent, cur_idx, cur_sgn, ints[I_K], ints[I_NORM], delta)
         # Q(s', a') moved with theta; eq. (2) takes the next delta with theta_{t+1}.
         q[a] = q_value(theta, idx[a], sgn[a], k)
         _check_divergence(ints, reals, q[a], delta)
@@ -244,7 +254,7 @@ def end_episode(agent, reward, cur_idx, cur_sgn):
     ints, reals = agent[5], agent[6]
     if ints[I_LEARNING] != 0:
         delta = reward - reals[R_QCUR]
-        learn(agent, cur_idx, cur_sgn, ints[I_K], delta)
+        learn(agent, cur_idx, cur_sgn, ints[I_K], ints[I_NORM], delta)
         _check_divergence(ints, reals, q_value(agent[0], cur_idx, cur_sgn, ints[I_K]), delta)
 
 
@@ -254,6 +264,7 @@ def _set_current(ints, reals, idx, sgn, q, k, a, cur_idx, cur_sgn):
         cur_idx[j] = idx[a, j]
         cur_sgn[j] = sgn[a, j]
     ints[I_K] = k
+    ints[I_NORM] = k
     ints[I_ACTION] = a
     reals[R_QCUR] = q[a]
 
@@ -287,7 +298,7 @@ def make_agent_state(
     tr_val = np.zeros(size, dtype=np.float64)
     tr_pos = np.full(size, -1, dtype=np.int64)
     tr_n = np.zeros(1, dtype=np.int64)
-    ints = np.zeros(9, dtype=np.int64)
+    ints = np.zeros(10, dtype=np.int64)
     ints[I_METHOD] = hasher.code
     ints[I_M] = int(hasher.m)
     ints[I_SHARED] = shared

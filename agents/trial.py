@@ -19,13 +19,14 @@ import numpy as np
 
 from agents import dynamics
 from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
+from agents.atari import check_atari, is_atari, run_atari_trial
 from agents.envs import EnvSpec, env_spec, make_env, observe, reset
 from agents.loops import ACROBOT, run_episodes
 from agents.sarsa import SarsaAgent
 from features.hashing import Hasher
 from features.tiles import TileCoder
 
-__all__ = ["run_trial", "build", "Progress"]
+__all__ = ["run_trial", "build", "validate", "Progress"]
 
 Progress = Callable[[int, int, int], None]
 """progress(episodes_done, episodes_total, steps_done), called between chunks of work."""
@@ -65,13 +66,24 @@ def build(config: TrialConfig) -> tuple[EnvSpec, TileCoder, Hasher, str]:
     return spec, coder, hasher, path
 
 
+def validate(config: TrialConfig) -> None:
+    """Raise ConfigError if ``config`` cannot run (unknown env, unbounded space, ...), doing no work."""
+    if is_atari(config.env_id):
+        check_atari(config)
+    else:
+        build(config)
+
+
 def run_trial(config: TrialConfig, progress: Progress | None = None) -> TrialResult:
-    """Train for ``config.episodes`` (or until ``max_steps``), then evaluate ``eval_episodes``.
+    """Train for ``config.episodes`` (or until ``max_steps``/``max_frames``), then evaluate ``eval_episodes``.
 
     Returns a TrialResult whose outcome is ``diverged`` if the weights blew up (learning stops,
     evaluation is skipped, and only the episodes before divergence are kept) and ``completed``
-    otherwise.
+    otherwise.  ``ALE/...`` ids run through ``agents.atari``.
     """
+    if is_atari(config.env_id):
+        check_atari(config)
+        return run_atari_trial(config, progress)
     spec, coder, hasher, path = build(config)
     agent = SarsaAgent(
         spec.n_actions, hasher, coder.tilings, seed=derive_seed(config.seed, "agent"), layout=config.layout,

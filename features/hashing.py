@@ -31,6 +31,9 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 __all__ = [
     "METHODS",
@@ -38,6 +41,7 @@ __all__ = [
     "MERSENNE_P",
     "Hasher",
     "draw_params",
+    "with_modulus",
     "mulmod61",
     "bucket",
     "sign",
@@ -55,17 +59,13 @@ NONE, STANDARD, TUG_OF_WAR, DEPENDENT_SIGN = range(4)
 # numba promotes mixed int64/uint64 arithmetic to float64, which would silently lose bits;
 # every constant in the kernels is therefore a typed uint64.
 _P = np.uint64(MERSENNE_P)
-_LO32 = np.uint64(0xFFFFFFFF)
-_LO29 = np.uint64((1 << 29) - 1)
 _S3 = np.uint64(3)
-_S29 = np.uint64(29)
-_S32 = np.uint64(32)
 _S60 = np.uint64(60)
 _S61 = np.uint64(61)
 _ONE = np.uint64(1)
 
-# Parameter vector layout, shared with compiled callers: [a, b, c0, c1, c2, c3].
-N_PARAMS = 6
+# Parameter vector layout, shared with compiled callers: [a, b, c0, c1, c2, c3, floor((2^64 - 1) / m)].
+N_PARAMS = 7
 
 
 @nb.njit(cache=True, inline="always")
@@ -77,22 +77,48 @@ def _fold61(x):
     return r
 
 
+@intrinsic
+def _mul_wide(typingctx, a, b):
+    """The full 128-bit product of two uint64 as (high, low) words: one ``mul`` instruction.
+
+    numba has no 128-bit integers; LLVM does, and lowers this to a single widening multiply.
+    """
+    if a != types.uint64 or b != types.uint64:
+        return None
+    sig = types.UniTuple(types.uint64, 2)(types.uint64, types.uint64)
+
+    def codegen(context, builder, signature, args):
+        wide = ir.IntType(128)
+        product = builder.mul(builder.zext(args[0], wide), builder.zext(args[1], wide))
+        low = builder.trunc(product, ir.IntType(64))
+        high = builder.trunc(builder.lshr(product, ir.Constant(wide, 64)), ir.IntType(64))
+        return context.make_tuple(builder, signature.return_type, [high, low])
+
+    return sig, codegen
+
+
 @nb.njit(cache=True, inline="always")
 def mulmod61(a, b):
-    """Exact (a * b) mod (2^61 - 1) for uint64 a, b < 2^61, via four 32-bit partial products.
+    """Exact (a * b) mod (2^61 - 1) for uint64 a, b < 2^61.
 
-    a*b = hh 2^64 + (hl + lh) 2^32 + ll, and mod p: 2^64 = 8, 2^61 = 1, so every term
-    folds below 2^63 with no overflow before the final reduction.
+    a * b = hi 2^64 + lo with hi < 2^58; mod p, 2^64 = 8 and 2^61 = 1, so
+    a * b = 8 hi + (lo >> 61) + (lo & p), a sum below 2^63 that one fold reduces.
     """
-    a_lo = a & _LO32
-    a_hi = a >> _S32
-    b_lo = b & _LO32
-    b_hi = b >> _S32
-    ll = a_lo * b_lo  # < 2^64
-    mid = a_hi * b_lo + a_lo * b_hi  # each < 2^61, sum < 2^62
-    hh = a_hi * b_hi  # < 2^58
-    r = (hh << _S3) + (mid >> _S29) + ((mid & _LO29) << _S32) + (ll >> _S61) + (ll & _P)
-    return _fold61(r)
+    hi, lo = _mul_wide(a, b)
+    return _fold61((hi << _S3) + (lo >> _S61) + (lo & _P))
+
+
+@nb.njit(cache=True, inline="always")
+def _mod(v, m, m_inv):
+    """v mod m for v < 2^61 by Barrett reduction, with m_inv = floor((2^64 - 1) / m): no division.
+
+    q = floor(v m_inv / 2^64) undershoots v / m by less than 2, so at most two corrections.
+    """
+    hi, _ = _mul_wide(v, m_inv)
+    r = v - hi * m
+    while r >= m:
+        r -= m
+    return r
 
 
 @nb.njit(cache=True, inline="always")
@@ -113,10 +139,13 @@ def sign_value(params, x):
 
 @nb.njit(cache=True, inline="always")
 def bucket(method, params, m, key):
-    """Bucket h(key) in [0, m) of a non-negative int64 key under ``method`` (a METHOD_CODES value)."""
+    """Bucket h(key) in [0, m) of a non-negative int64 key under ``method`` (a METHOD_CODES value).
+
+    ``params[6]`` holds floor((2^64 - 1) / m), the Barrett constant of this m (``with_modulus``).
+    """
     if method == NONE:
         return key
-    return np.int64(hash_value(params, np.uint64(key)) % np.uint64(m))
+    return np.int64(_mod(hash_value(params, np.uint64(key)), np.uint64(m), params[6]))
 
 
 @nb.njit(cache=True, inline="always")
@@ -143,6 +172,13 @@ def signs_array(method, params, keys):
     for i in range(keys.shape[0]):
         out[i] = sign(method, params, keys[i])
     return out
+
+
+def with_modulus(params: np.ndarray, m: int) -> np.ndarray:
+    """Append the Barrett constant floor((2^64 - 1) / m) to [..., 6] parameter rows for table size m."""
+    params = np.asarray(params, dtype=np.uint64)
+    const = np.full(params.shape[:-1] + (1,), ((1 << 64) - 1) // int(m), dtype=np.uint64)
+    return np.concatenate([params[..., :6], const], axis=-1)
 
 
 def draw_params(seed: int) -> np.ndarray:
@@ -176,7 +212,7 @@ class Hasher:
             raise ValueError(f"hashing method must be one of {METHODS}, got {self.method!r}")
         if int(self.m) < 1:
             raise ValueError(f"m must be >= 1, got {self.m}")
-        object.__setattr__(self, "_params", draw_params(self.seed))
+        object.__setattr__(self, "_params", with_modulus(draw_params(self.seed), int(self.m)))
 
     @property
     def code(self) -> int:
@@ -185,7 +221,7 @@ class Hasher:
 
     @property
     def params(self) -> np.ndarray:
-        """The uint64 vector [a, b, c0, c1, c2, c3] that compiled kernels take."""
+        """The uint64 vector [a, b, c0, c1, c2, c3, m's Barrett constant] that compiled kernels take."""
         return self._params  # type: ignore[attr-defined]
 
     def _keys(self, keys) -> np.ndarray:

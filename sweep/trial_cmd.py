@@ -14,6 +14,7 @@ from features.hashing import METHODS
 FLAGS = {
     "env_id": "--env", "lambda_": "--lambda", "eval_episodes": "--eval-episodes", "hash_seed": "--hash-seed",
     "max_episode_steps": "--max-episode-steps", "max_steps": "--max-steps", "env_kwargs": "--env-kwarg",
+    "max_frames": "--max-frames",
 }
 
 
@@ -54,8 +55,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--lambda", dest="lambda_", type=float, default=0.9, help="trace decay (default: %(default)s)")
     p.add_argument("--gamma", type=float, default=1.0, help="discount (default: %(default)s)")
     p.add_argument("--epsilon", type=float, default=0.0, help="exploration rate (default: %(default)s)")
-    p.add_argument("--episodes", type=int, default=500, help="training episodes (default: %(default)s)")
-    p.add_argument("--eval-episodes", type=int, default=100, help="evaluation episodes (default: %(default)s)")
+    p.add_argument("--episodes", type=int, default=500, help="training episodes, at most (default: %(default)s)")
+    p.add_argument("--eval-episodes", type=int, default=None,
+                   help="evaluation episodes with alpha = 0 (default: 100; 0 for Atari, scored on training)")
     p.add_argument("--seed", type=int, default=0, help="trial seed (default: %(default)s)")
     p.add_argument("--hash-seed", type=int, default=None, help="hash seed (default: derived from --seed)")
     p.add_argument("--tilings", type=int, default=None, help="tilings (default: per environment)")
@@ -66,6 +68,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--layout", default="per_action", choices=LAYOUTS, help="action layout (default: %(default)s)")
     p.add_argument("--max-episode-steps", type=int, default=5000, help="episode cap (default: %(default)s)")
     p.add_argument("--max-steps", type=int, default=None, help="budget of training agent steps")
+    p.add_argument("--max-frames", type=int, default=None, help="budget of training emulator frames (Atari)")
+    p.add_argument("--protocol", default="paper", choices=("paper", "machado2018"), help="Atari protocol (default: %(default)s)")
     p.add_argument("--path", default="auto", choices=("auto", "compiled", "generic"), help="(default: %(default)s)")
     p.add_argument("--env-kwarg", action="append", type=_kwarg, default=[], metavar="KEY=VALUE",
                    help="extra environment setting, e.g. book_or_nips=book (repeatable)")
@@ -76,19 +80,25 @@ def add_parser(subparsers) -> None:
 def config_from_args(args: argparse.Namespace) -> TrialConfig:
     return TrialConfig(
         env_id=args.env, hashing=args.hashing, m=args.m, alpha=args.alpha, lambda_=args.lambda_, gamma=args.gamma,
-        epsilon=args.epsilon, episodes=args.episodes, eval_episodes=args.eval_episodes, seed=args.seed,
+        epsilon=args.epsilon, episodes=args.episodes, eval_episodes=_eval_episodes(args), seed=args.seed,
         hash_seed=args.hash_seed, tilings=args.tilings, bins=args.bins, low=args.low, high=args.high,
         traces=args.traces, layout=args.layout, max_episode_steps=args.max_episode_steps, max_steps=args.max_steps,
-        path=args.path, env_kwargs=dict(args.env_kwarg),
+        max_frames=args.max_frames, protocol=args.protocol, path=args.path, env_kwargs=dict(args.env_kwarg),
     )
 
 
+def _eval_episodes(args: argparse.Namespace) -> int:
+    if args.eval_episodes is not None:
+        return args.eval_episodes
+    return 0 if args.env.startswith("ALE/") else 100
+
+
 def run(args: argparse.Namespace) -> int:
-    from agents.trial import build, run_trial
+    from agents.trial import run_trial, validate
 
     try:
         config = config_from_args(args)
-        build(config)
+        validate(config)
     except ConfigError as err:
         args._parser.error(f"{FLAGS.get(err.key, '--' + err.key.replace('_', '-'))}: {err.reason}")
     bar = None if args.json else _Bar(sys.stderr)

@@ -31,10 +31,13 @@ def test_mulmod61_matches_python_big_integers():
 
 
 @pytest.mark.parametrize("seed", [0, 7, 2**40 + 3])
-@pytest.mark.parametrize("m", [1, 2, 100, 1000, 2**31 + 11])
+@pytest.mark.parametrize("m", [1, 2, 3, 100, 1000, 2**31 + 11, 2**45 + 7])
 def test_buckets_and_signs_match_big_integer_reference(seed, m):
     keys = [k for k in _edge_and_random_keys(2000, seed) if k < P]
     a, b, c0, c1, c2, c3 = (int(v) for v in draw_params(seed))
+    # keys whose (a x + b) mod p lands on and around multiples of m, where a Barrett reduction errs first
+    inv_a = pow(a, P - 2, P)
+    keys += [((t * m + d - b) * inv_a) % P for t in (1, 2, (P - 1) // m) for d in (-1, 0, 1) if 0 <= t * m + d < P]
     hv = [(a * x + b) % P for x in keys]
     poly = [(c0 + c1 * x + c2 * x * x + c3 * x * x * x) % P for x in keys]
     arr = np.array(keys, dtype=np.int64)

@@ -1,0 +1,370 @@
+"""Atari 2600 trials: the ALE with the paper-era protocol, colour-pattern features, hashed SARSA (Sec. 4.2.2).
+
+Protocols (``TrialConfig.protocol``):
+
+* ``paper`` (default): frame skip 5, no sticky actions, the full 18-action set, episodes capped at
+  18,000 frames, as in the paper and its Atari reference [2];
+* ``machado2018``: the same with sticky actions (repeat probability 0.25), as Machado et al. (2018)
+  recommend.
+
+Each agent step: one ``ale.act`` (5 frames), the screen, the avatar (``agents.avatar.AvatarLocator``,
+contingency by sparse emulator probes), then one compiled call that updates the per-tile feature
+cache (``features.atari.update_tiles``), hashes the active features, computes Q for all 18 actions,
+picks an epsilon-greedy action and applies the SARSA update of ``agents.sarsa.learn``.
+
+Hashing is cached per tile: a tile's absolute features are rehashed only when its pixels change,
+and its relative features only when its pixels change or the avatar moves to another tile.
+
+Layouts: ``per_action`` (default) keeps one table of m weights per action, bucket-major, so one
+hash per feature serves all 18 actions and Q(s, .) reads contiguous rows.  ``shared`` folds the action
+into the key (``id * 18 + a``) and so hashes every feature 18 times per step, with no cache; it
+exists for memory-matched comparisons and costs several milliseconds a step.
+
+Step size: alpha is divided by k, the number of active features of phi(s_t) (5,000 to 20,000 here),
+as it is divided by the number of tilings on Mountain Car and Acrobot.  This is what makes the
+paper's values work.  ||phi~||^2 = k exactly under tug-of-war hashing, so alpha / k moves Q(s, a) by
+alpha * delta whatever the screen.  Under standard hashing, ||phi^||^2 is about k (1 + k / m), and
+the same alpha takes a step (1 + k / m) times larger.  That is why the paper needs alpha = 0.01,
+0.05 and 0.2 at m = 1,000, 5,000 and 20,000: the effective steps come to about 0.11, 0.15 and 0.3
+at k = 10,000, all below tug-of-war's 0.5.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numba as nb
+import numpy as np
+
+from agents.avatar import AvatarLocator
+from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
+from agents.sarsa import (
+    I_ACTION,
+    I_ACTIONS,
+    I_DIVERGED,
+    I_K,
+    I_LEARNING,
+    I_NORM,
+    R_EPSILON,
+    R_GAMMA,
+    R_QCUR,
+    _check_divergence,
+    end_episode,
+    epsilon_greedy,
+    learn,
+    make_agent_state,
+)
+from features import atari as fa
+from features.hashing import Hasher, bucket, sign
+
+__all__ = ["PROTOCOLS", "is_atari", "rom_name", "check_atari", "make_ale", "AtariAgent", "run_atari_trial"]
+
+PROTOCOLS = {
+    "paper": dict(frame_skip=5, repeat_action_probability=0.0, max_episode_frames=18_000),
+    "machado2018": dict(frame_skip=5, repeat_action_probability=0.25, max_episode_frames=18_000),
+}
+
+
+def is_atari(env_id: str) -> bool:
+    return env_id.startswith("ALE/")
+
+
+def rom_name(env_id: str) -> str:
+    """The ROM of a gymnasium ``ALE/<Game>-v5`` id, e.g. ``ALE/SpaceInvaders-v5`` -> ``space_invaders``."""
+    import ale_py
+    import gymnasium as gym
+
+    gym.register_envs(ale_py)
+    if env_id not in gym.envs.registry:
+        raise ConfigError("env_id", f"unknown Atari environment {env_id!r} (expected e.g. ALE/Pong-v5)")
+    return gym.spec(env_id).kwargs["game"]
+
+
+def check_atari(config: TrialConfig) -> None:
+    """Raise ConfigError if an Atari trial cannot run: unknown game, ``none`` hashing, bad protocol."""
+    rom_name(config.env_id)
+    if config.hashing == "none":
+        raise ConfigError("hashing", "'none' needs the full vector: 569,856,000 weights per action; "
+                                     "use standard, tug_of_war or dependent_sign")
+    if config.protocol not in PROTOCOLS:
+        raise ConfigError("protocol", f"must be one of {', '.join(PROTOCOLS)}; got {config.protocol!r}")
+
+
+def make_ale(env_id: str, protocol: str, seed: int):
+    """An ``ale_py.ALEInterface`` with the ROM of ``env_id`` loaded under ``protocol``."""
+    from ale_py import ALEInterface, LoggerMode, roms
+
+    if protocol not in PROTOCOLS:
+        raise ConfigError("protocol", f"must be one of {', '.join(PROTOCOLS)}; got {protocol!r}")
+    settings = PROTOCOLS[protocol]
+    ALEInterface.setLoggerMode(LoggerMode.Error)
+    ale = ALEInterface()
+    ale.setInt("random_seed", int(seed % (2**31 - 1)))
+    ale.setInt("frame_skip", settings["frame_skip"])
+    ale.setFloat("repeat_action_probability", settings["repeat_action_probability"])
+    ale.setInt("max_num_frames_per_episode", settings["max_episode_frames"])
+    ale.loadROM(roms.get_rom_path(rom_name(env_id)))
+    return ale
+
+
+@nb.njit(cache=True, inline="always")
+def _accumulate(b, s, pos, out_b, out_w, n):
+    """Add sign s at bucket b to the aggregated vector (out_b, out_w)[:n]; returns the new n."""
+    p = pos[b]
+    if p < 0:
+        pos[b] = n
+        out_b[n] = b
+        out_w[n] = s
+        return n + 1
+    out_w[p] += s
+    return n
+
+
+@nb.njit(cache=True)
+def hashed_state(screen, av_row, av_col, ext, cache, method, params, m, pos, out_b, out_w):
+    """Update the tile cache to ``screen`` and write phi~(s) aggregated by bucket; returns (k, n).
+
+    k is the number of active features, n the number of distinct buckets they hash to: phi~(s) is
+    sum_j xi(j) e_{h(j)} = sum_i out_w[i] e_{out_b[i]} for i < n (eq. 4), so that Q and the update
+    touch each bucket once.  ``ext`` is (prev, codes, counts, dirty, scratch) of ``features.atari``.
+    ``cache`` is (abs_b, abs_s, rel_b, rel_s, rel_at): the hashed absolute and relative codes of each
+    tile, and the avatar tile each tile's relative hashes were computed for (-1: stale).  ``pos`` is an
+    int64[m] bucket -> slot map, all -1 between calls.
+    """
+    prev, codes, counts, dirty, scratch = ext
+    abs_b, abs_s, rel_b, rel_s, rel_at = cache
+    fa.update_tiles(screen, prev, codes, counts, dirty, scratch)
+    k = 0
+    n = 0
+    for t in range(fa.N_TILES):
+        if dirty[t]:
+            base = np.int64(t) * fa.LOCAL_SIZE
+            for i in range(counts[t]):
+                key = base + codes[t, i]
+                abs_b[t, i] = bucket(method, params, m, key)
+                abs_s[t, i] = sign(method, params, key)
+            rel_at[t] = -1
+        for i in range(counts[t]):
+            n = _accumulate(abs_b[t, i], abs_s[t, i], pos, out_b, out_w, n)
+        k += counts[t]
+    if av_row >= 0:
+        atr, atc = fa.avatar_tile(av_row, av_col)
+        at = atr * fa.GRID_COLS + atc
+        for tr in range(fa.GRID_ROWS):
+            row_off = (tr - atr - fa.ROW_OFFSET_MIN) * fa.OFFSET_COLS - fa.COL_OFFSET_MIN - atc
+            for tc in range(fa.GRID_COLS):
+                t = tr * fa.GRID_COLS + tc
+                if rel_at[t] != at:
+                    base = fa.ABSOLUTE_SIZE + np.int64(row_off + tc) * fa.LOCAL_SIZE
+                    for i in range(counts[t]):
+                        key = base + codes[t, i]
+                        rel_b[t, i] = bucket(method, params, m, key)
+                        rel_s[t, i] = sign(method, params, key)
+                    rel_at[t] = at
+                for i in range(counts[t]):
+                    n = _accumulate(rel_b[t, i], rel_s[t, i], pos, out_b, out_w, n)
+                k += counts[t]
+    for i in range(n):
+        pos[out_b[i]] = -1
+    return k, n
+
+
+@nb.njit(cache=True)
+def _q_per_action(theta, out_b, out_w, n, n_actions, q):
+    for a in range(n_actions):
+        q[a] = 0.0
+    for j in range(n):
+        row = out_b[j] * n_actions
+        w = out_w[j]
+        for a in range(n_actions):
+            q[a] += w * theta[row + a]
+
+
+@nb.njit(cache=True)
+def _q_shared(theta, method, params, m, ids, k, n_actions, q):
+    for a in range(n_actions):
+        acc = 0.0
+        for j in range(k):
+            key = ids[j] * n_actions + a
+            acc += sign(method, params, key) * theta[bucket(method, params, m, key)]
+        q[a] = acc
+
+
+@nb.njit(cache=True)
+def atari_step(first, reward, screen, av_row, av_col, ext, cache, agent, params, shared, pos, feat_b, feat_w,
+               feat_ids, cur_idx, cur_sgn, q, rng):
+    """Observe s_{t+1} (and r_t unless ``first``): choose a_{t+1} epsilon-greedily, learn; returns it."""
+    theta, ints, reals = agent[0], agent[5], agent[6]
+    method = ints[0]
+    m = ints[1]
+    n_actions = ints[I_ACTIONS]
+    if shared:
+        prev, codes, counts, dirty, scratch = ext
+        fa.update_tiles(screen, prev, codes, counts, dirty, scratch)
+        k = fa.emit_ids(codes, counts, av_row, av_col, feat_ids)
+        n = k
+        _q_shared(theta, method, params, m, feat_ids, k, n_actions, q)
+    else:
+        k, n = hashed_state(screen, av_row, av_col, ext, cache, method, params, m, pos, feat_b, feat_w)
+        _q_per_action(theta, feat_b, feat_w, n, n_actions, q)
+    a = epsilon_greedy(q, n_actions, reals[R_EPSILON], rng)
+    for j in range(n):
+        if shared:
+            key = feat_ids[j] * n_actions + a
+            feat_b[j] = bucket(method, params, m, key)
+            feat_w[j] = sign(method, params, key)
+        else:
+            feat_b[j] = feat_b[j] * n_actions + a
+    if not first and ints[I_LEARNING] != 0:
+        delta = reward + reals[R_GAMMA] * q[a] - reals[R_QCUR]
+        learn(agent, cur_idx, cur_sgn, ints[I_K], ints[I_NORM], delta)
+        qa = 0.0
+        for j in range(n):
+            qa += feat_w[j] * theta[feat_b[j]]
+        q[a] = qa
+        _check_divergence(ints, reals, qa, delta)
+    for j in range(n):
+        cur_idx[j] = feat_b[j]
+        cur_sgn[j] = feat_w[j]
+    ints[I_K] = n
+    ints[I_NORM] = k
+    ints[I_ACTION] = a
+    reals[R_QCUR] = q[a]
+    return a
+
+
+class AtariAgent:
+    """Hashed linear SARSA over Atari colour-pattern features: ``begin_episode(screen, avatar)``,
+    ``step(reward, screen, avatar)``, ``end_episode(reward)``, as ``agents.sarsa.SarsaAgent``."""
+
+    def __init__(self, n_actions: int, hasher: Hasher, *, seed: int, layout: str, alpha: float, gamma: float,
+                 lambda_: float, epsilon: float, replacing: bool = False) -> None:
+        if hasher.method == "none":
+            raise ValueError("Atari needs a hashed table: 'none' would be 569,856,000 weights per action")
+        self.n_actions = n_actions
+        self.hasher = hasher
+        self.shared = layout == "shared"
+        self.state = make_agent_state(n_actions, hasher, layout=layout, alpha=alpha, gamma=gamma, lambda_=lambda_,
+                                      epsilon=epsilon, replacing=replacing)
+        self.rng = np.array([seed], dtype=np.uint64)
+        self.extractor = fa.IncrementalExtractor()
+        e = self.extractor
+        self.ext = (e.prev, e.codes, e.counts, e.dirty, e.scratch)
+        shape = e.codes.shape
+        self.cache = (np.zeros(shape, np.int64), np.zeros(shape), np.zeros(shape, np.int64), np.zeros(shape),
+                      np.full(fa.N_TILES, -1, np.int64))
+        self.pos = np.full(hasher.m, -1, np.int64)
+        self.feat_b = np.zeros(fa.MAX_ACTIVE, np.int64)
+        self.feat_w = np.zeros(fa.MAX_ACTIVE)
+        self.feat_ids = np.zeros(fa.MAX_ACTIVE if self.shared else 1, np.int64)
+        self.cur_idx = np.zeros(fa.MAX_ACTIVE, np.int64)
+        self.cur_sgn = np.zeros(fa.MAX_ACTIVE)
+        self.q = np.zeros(n_actions)
+
+    @property
+    def diverged(self) -> bool:
+        return bool(self.state[5][I_DIVERGED])
+
+    @property
+    def active_features(self) -> int:
+        """k, the number of active features of the current state."""
+        return int(self.state[5][I_NORM])
+
+    def set_learning(self, on: bool) -> None:
+        self.state[5][I_LEARNING] = int(on and self.state[6][0] > 0 and not self.diverged)
+
+    def _call(self, first: bool, reward: float, screen: np.ndarray, avatar: tuple[int, int] | None) -> int:
+        row, col = avatar if avatar is not None else (-1, -1)
+        return int(atari_step(first, float(reward), screen, row, col, self.ext, self.cache, self.state,
+                              self.hasher.params, self.shared, self.pos, self.feat_b, self.feat_w, self.feat_ids,
+                              self.cur_idx, self.cur_sgn, self.q, self.rng))
+
+    def begin_episode(self, screen: np.ndarray, avatar: tuple[int, int] | None) -> int:
+        return self._call(True, 0.0, screen, avatar)
+
+    def step(self, reward: float, screen: np.ndarray, avatar: tuple[int, int] | None) -> int:
+        return self._call(False, reward, screen, avatar)
+
+    def end_episode(self, reward: float) -> None:
+        end_episode(self.state, float(reward), self.cur_idx, self.cur_sgn)
+
+
+def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
+    """Train on one Atari game for ``episodes`` or until ``max_frames``, then evaluate ``eval_episodes``.
+
+    Frames count emulator frames of the agent's own steps (5 per step); avatar probes are extra and
+    are not counted.  An episode cut by ``max_frames`` is not recorded.
+    """
+    check_atari(config)
+    settings = PROTOCOLS[config.protocol]
+    ale = make_ale(config.env_id, config.protocol, derive_seed(config.seed, "env"))
+    actions = ale.getLegalActionSet()
+    hasher = Hasher(config.hashing, config.m, config.resolved_hash_seed)
+    agent = AtariAgent(len(actions), hasher, seed=derive_seed(config.seed, "agent"), layout=config.layout,
+                       alpha=config.alpha, gamma=config.gamma, lambda_=config.lambda_, epsilon=config.epsilon,
+                       replacing=config.traces == "replacing")
+    locator = AvatarLocator(ale, actions)
+    sticky = settings["repeat_action_probability"] > 0
+    frame_skip = settings["frame_skip"]
+    screen = np.zeros((fa.SCREEN_ROWS, fa.SCREEN_COLS), dtype=np.uint8)
+    budget = config.max_frames
+    t0 = time.perf_counter()
+    last_report = t0
+
+    def play(episodes: int, frames_budget: int | None, report) -> tuple[list[float], list[int], int]:
+        nonlocal last_report
+        returns: list[float] = []
+        lengths: list[int] = []
+        steps = 0
+        for _ in range(episodes):
+            ale.reset_game()
+            locator.reset()
+            ale.getScreen(screen)
+            avatar = locator.locate(steps, screen=screen)
+            a = agent.begin_episode(screen, avatar)
+            ret, t, cut = 0.0, 0, False
+            while True:
+                r = float(ale.act(actions[a]))
+                ret += r
+                t += 1
+                if ale.game_over(with_truncation=False):
+                    agent.end_episode(r)
+                    break
+                truncated = ale.game_truncated()
+                ale.getScreen(screen)
+                avatar = locator.locate(steps + t, screen=screen, last_action=actions[a] if sticky else None)
+                a = agent.step(r, screen, avatar)
+                if truncated or agent.diverged:
+                    break
+                if frames_budget is not None and (steps + t) * frame_skip >= frames_budget:
+                    cut = True
+                    break
+            steps += t
+            if agent.diverged or cut:
+                break
+            returns.append(ret)
+            lengths.append(t)
+            if report is not None and time.perf_counter() - last_report > 1.0:
+                report(len(returns), episodes, steps)
+                last_report = time.perf_counter()
+            if frames_budget is not None and steps * frame_skip >= frames_budget:
+                break
+        return returns, lengths, steps
+
+    train_r, train_l, train_steps = play(config.episodes, budget, progress)
+    if progress is not None:
+        progress(len(train_r), config.episodes, train_steps)
+    eval_r, eval_l, eval_steps = [], [], 0
+    if not agent.diverged and config.eval_episodes > 0:
+        agent.set_learning(False)
+        eval_r, eval_l, eval_steps = play(config.eval_episodes, None, None)
+    seconds = time.perf_counter() - t0
+    diverged = agent.diverged
+    return TrialResult(
+        config=config, outcome="diverged" if diverged else "completed",
+        episode_returns=np.asarray(train_r, dtype=np.float64), episode_lengths=np.asarray(train_l, dtype=np.int64),
+        eval_returns=np.asarray(eval_r, dtype=np.float64), eval_lengths=np.asarray(eval_l, dtype=np.int64),
+        steps=train_steps + eval_steps, seconds=seconds, path="atari", n_features=fa.FEATURE_SPACE_SIZE,
+        diverged_episode=len(train_r) if diverged else None,
+        extra={"frames": (train_steps + eval_steps) * frame_skip, "probe_frames": locator.probe_frames},
+    )
