@@ -202,5 +202,6 @@ def run_chunk(traj: Trajectory, seed: int, chunk: int, count: int, m: int, alpha
     """Sums for hash functions [chunk * CHUNK, chunk * CHUNK + count): float64[2, 2, T]."""
     uniq, local = localise(traj)
     n_blocks = max(1, min(count, (threads or nb.get_num_threads()) * 4))
-    return bias_sums(with_modulus(chunk_params(seed, chunk, count), m), local, uniq, traj.actions, traj.rewards, traj.terminal,
-                     q_full, traj.n_actions, m, per_action, alpha, gamma, n_blocks)
+    params = with_modulus(chunk_params(seed, chunk, count), m)
+    return bias_sums(params, local, uniq, traj.actions, traj.rewards, traj.terminal, q_full, traj.n_actions, m,
+                     per_action, alpha, gamma, n_blocks)

@@ -18,8 +18,8 @@ from collections.abc import Callable
 import numpy as np
 
 from agents import dynamics
-from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
 from agents.atari import check_atari, is_atari, run_atari_trial
+from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
 from agents.envs import EnvSpec, env_spec, make_env, observe, reset
 from agents.loops import ACROBOT, run_episodes
 from agents.sarsa import SarsaAgent

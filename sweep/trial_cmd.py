@@ -69,7 +69,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--max-episode-steps", type=int, default=5000, help="episode cap (default: %(default)s)")
     p.add_argument("--max-steps", type=int, default=None, help="budget of training agent steps")
     p.add_argument("--max-frames", type=int, default=None, help="budget of training emulator frames (Atari)")
-    p.add_argument("--protocol", default="paper", choices=("paper", "machado2018"), help="Atari protocol (default: %(default)s)")
+    p.add_argument("--protocol", default="paper", choices=("paper", "machado2018"),
+                   help="Atari protocol (default: %(default)s)")
     p.add_argument("--path", default="auto", choices=("auto", "compiled", "generic"), help="(default: %(default)s)")
     p.add_argument("--env-kwarg", action="append", type=_kwarg, default=[], metavar="KEY=VALUE",
                    help="extra environment setting, e.g. book_or_nips=book (repeatable)")
