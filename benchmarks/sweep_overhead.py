@@ -1,6 +1,6 @@
 """What the sweep service costs: the same trials run directly and through ``sweep run``.
 
-    python -m benchmarks.sweep_overhead [--episodes 300] [--trials 4] [--workers N]
+    python -m benchmarks.sweep_overhead [--episodes 1000] [--trials 3] [--workers N] [--episode-metrics-every K]
 
 1. **direct**: one process per core (``multiprocessing``, spawn), each calling ``run_trial``;
    no Ray, no MLflow.
@@ -28,7 +28,7 @@ from pathlib import Path
 from agents.config import TrialConfig
 
 
-def _sweep_text(episodes: int, trials: int) -> str:
+def _sweep_text(episodes: int, trials: int, every: int = 1) -> str:
     return f"""\
 name: sweep-overhead
 seed: 1
@@ -43,6 +43,7 @@ epsilon: 0.0
 episodes: {episodes}
 eval_episodes: 10
 trials: {trials}
+episode_metrics_every: {every}
 """
 
 
@@ -77,19 +78,27 @@ def through_sweep(text: str, workers: int, root: Path) -> tuple[int, float, floa
         ray.shutdown()
     if stats.finished != stats.total:
         raise SystemExit(f"the sweep did not finish: {stats.failures}")
+    share = stats.log_seconds / max(stats.log_seconds + stats.compute_seconds, 1e-9)
+    print(f"sweep:  MLflow logging took {100 * share:.0f}% of the actors' time", file=sys.stderr)
     return stats.steps, stats.trial_seconds, time.perf_counter() - t0
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.sweep_overhead", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--episodes", type=int, default=300, help="training episodes per trial (default: %(default)s)")
-    ap.add_argument("--trials", type=int, default=4, help="trials per grid cell, 8 cells (default: %(default)s)")
+    ap.add_argument("--episodes", type=int, default=1000, help="training episodes per trial (default: %(default)s)")
+    ap.add_argument("--trials", type=int, default=3, help="trials per grid cell, 8 cells (default: %(default)s)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes / Ray CPUs (default: cores)")
+    ap.add_argument(
+        "--episode-metrics-every",
+        type=int,
+        default=1,
+        help="the sweep file's episode_metrics_every: 1 logs every episode's metrics (default: %(default)s)",
+    )
     args = ap.parse_args(argv)
 
     from sweep.spec import parse_spec
 
-    text = _sweep_text(args.episodes, args.trials)
+    text = _sweep_text(args.episodes, args.trials, args.episode_metrics_every)
     configs = [t.config for t in parse_spec(text).trials]
     print(f"{len(configs)} Mountain Car trials of {args.episodes} episodes, {args.workers} workers", file=sys.stderr)
 

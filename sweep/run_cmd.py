@@ -1,0 +1,91 @@
+"""``sweep run FILE``: run every trial of a sweep file on Ray, recording each in MLflow.
+
+Exit codes: 0 every trial has a FINISHED run; 1 some trial failed (its FAILED run holds the
+traceback); 2 the file is invalid or conflicts with what the store holds (nothing was started);
+130 interrupted (rerun the same command to resume).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["add_parser", "main"]
+
+
+def _positive(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "run",
+        help="run a sweep file on Ray, recording every trial in MLflow (resumable)",
+        description=(
+            "Run every trial of a sweep file on Ray (an embedded local Ray unless --address or "
+            "RAY_ADDRESS is given) and record each as an MLflow run.  Running the same file again "
+            "runs only the trials that have no FINISHED run."
+        ),
+    )
+    p.add_argument("file", help="the sweep file (YAML); see docs/sweep.md")
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster to join: 'auto', HOST:PORT (default: RAY_ADDRESS, else start a local Ray)",
+    )
+    p.add_argument(
+        "--tracking-uri",
+        default=None,
+        help="MLflow tracking URI (default: MLFLOW_TRACKING_URI, else sqlite:///mlflow.db here)",
+    )
+    p.add_argument(
+        "--max-concurrent", type=_positive, default=None, help="most trials at once (default: the cluster's CPUs)"
+    )
+    p.add_argument("--dry-run", action="store_true", help="validate the file and list its trials; start nothing")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from sweep.spec import SpecError, load_spec
+
+    try:
+        spec = load_spec(args.file)
+    except SpecError as err:
+        print(f"sweep run: {args.file}: {err.key}: {err.reason}", file=sys.stderr)
+        return 2
+    if args.dry_run:
+        for t in spec.trials:
+            print(f"{t.key}  seed={t.config.seed}  hash_seed={t.config.resolved_hash_seed}")
+        print(f"{len(spec.trials)} trials in {len(spec.cells)} cells; sweep (MLflow experiment) {spec.name!r}")
+        return 0
+
+    from sweep.driver import ConflictError, Driver, install_sigterm_handler
+    from sweep.tracking import TrackingError, resolve_tracking_uri
+
+    try:
+        uri = resolve_tracking_uri(args.tracking_uri)
+    except TrackingError as err:
+        print(f"sweep run: --tracking-uri: {err}", file=sys.stderr)
+        return 2
+    install_sigterm_handler()
+    try:
+        stats = Driver(spec, uri, address=args.address, max_concurrent=args.max_concurrent).run()
+    except ConflictError as err:
+        print(f"sweep run: {args.file}: name: {err}", file=sys.stderr)
+        return 2
+    except TrackingError as err:
+        print(f"sweep run: {err}", file=sys.stderr)
+        return 1
+    except ConnectionError as err:
+        print(f"sweep run: --address: cannot join the Ray cluster: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:  # before any trial started: nothing to clean up
+        print("sweep run: interrupted", file=sys.stderr)
+        return 130
+    return stats.exit_code

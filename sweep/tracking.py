@@ -1,0 +1,526 @@
+"""MLflow as the system of record: the run schema, trial logging, and the look-ups resume relies on.
+
+The schema is a contract (documented in docs/sweep.md); the analysis code and users' notebooks read it.
+
+* One **experiment** per sweep, named by the sweep file's ``name``.
+* One **parent run** per sweep (tag ``sweep.role=parent``), reused by every invocation of the file.
+* One **child run** per trial attempt (tag ``sweep.role=trial``, ``mlflow.parentRunId``), with
+
+  - tags ``sweep.name``, ``sweep.trial_key``, ``sweep.cell``, ``sweep.trial``, ``sweep.attempt``,
+    ``sweep.worker``, and ``outcome`` = ``completed`` | ``diverged`` | ``failed``;
+  - params ``env_id``, ``hashing``, ``m``, ``alpha``, ``lambda``, ``gamma``, ``epsilon``,
+    ``episodes``, ``eval_episodes``, ``seed``, ``hash_seed``, the feature settings (``features``,
+    ``tilings``, ``bins``, ``low``, ``high``), ``traces``, ``layout``, ``max_episode_steps``,
+    ``max_steps``, ``path``, ``env_kwargs`` and ``version`` (the package version);
+  - metrics ``episode_return`` / ``episode_length`` (step = episode index, from 0), and
+    ``final_score``, ``eval_return_mean``, ``eval_length_mean``, ``steps_per_second``, ``steps``,
+    ``seconds``;
+  - artifacts ``curve.csv`` and ``config.json``, and ``traceback.txt`` for a failed trial.
+
+Exactly-once: a trial's run is terminated FINISHED only after everything above is logged, so a
+FINISHED run with a ``sweep.trial_key`` is a complete result and the only thing resume counts.  Runs
+left RUNNING by a lost worker or driver are marked FAILED (tag ``sweep.error``) and not counted.
+
+Nothing here imports Ray: the actors and the driver both call it.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import io
+import json
+import math
+import os
+import random
+import re
+import socket
+import time
+import traceback
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+from mlflow import MlflowClient
+from mlflow.entities import Metric, Param, Run, RunStatus, RunTag, ViewType
+from mlflow.exceptions import MlflowException
+
+from agents.config import TrialConfig, TrialResult
+from sweep.spec import SweepSpec, Trial
+
+__all__ = [
+    "DEFAULT_TRACKING_URI",
+    "Tracking",
+    "TrackingError",
+    "resolve_tracking_uri",
+    "browse_hint",
+    "slug",
+    "trial_params",
+    "package_version",
+    "retrying",
+    "TAG_NAME",
+    "TAG_ROLE",
+    "TAG_KEY",
+    "TAG_CELL",
+    "TAG_TRIAL",
+    "TAG_ATTEMPT",
+    "TAG_WORKER",
+    "TAG_ERROR",
+    "TAG_OUTCOME",
+    "TAG_PARENT",
+]
+
+DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
+
+TAG_NAME = "sweep.name"
+TAG_ROLE = "sweep.role"
+TAG_KEY = "sweep.trial_key"
+TAG_CELL = "sweep.cell"
+TAG_TRIAL = "sweep.trial"
+TAG_ATTEMPT = "sweep.attempt"
+TAG_WORKER = "sweep.worker"
+TAG_ERROR = "sweep.error"
+TAG_DUPLICATE = "sweep.duplicate_of"
+TAG_OUTCOME = "outcome"
+TAG_PARENT = "mlflow.parentRunId"
+TAG_RUN_NAME = "mlflow.runName"
+TAG_NOTE = "mlflow.note.content"
+
+_MAX_METRICS = 1000  # MLflow's per-request limit for log_batch
+_MAX_TAG = 5000
+
+T = TypeVar("T")
+
+
+class TrackingError(RuntimeError):
+    """The tracking store refused a request, or holds a state the sweep cannot go on from."""
+
+
+# ---------------------------------------------------------------------------------- store URIs
+
+
+def resolve_tracking_uri(uri: str | None = None) -> str:
+    """``uri``, else ``MLFLOW_TRACKING_URI``, else ``sqlite:///mlflow.db``; SQLite paths made absolute.
+
+    Absolute, because Ray workers need not share the driver's working directory.
+    """
+    uri = uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+    if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
+        path = uri[len("sqlite:///") :]
+        if path and path != ":memory:":
+            uri = "sqlite:///" + str(Path(path).resolve())
+    elif "://" not in uri:
+        raise TrackingError(f"tracking URI {uri!r} is not a URI: use sqlite:///PATH or http://HOST:PORT")
+    return uri
+
+
+def slug(name: str) -> str:
+    """A file-name-safe form of a sweep or environment name."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "sweep"
+
+
+def sqlite_path(uri: str) -> Path | None:
+    return Path(uri[len("sqlite:///") :]) if uri.startswith("sqlite:///") else None
+
+
+def browse_hint(uri: str) -> str:
+    """How a user browses the store: the command for a database, the address for a server."""
+    if uri.startswith(("http://", "https://")):
+        return f"open {uri} in a browser"
+    return f"mlflow ui --backend-store-uri {uri}   (then open http://127.0.0.1:5000)"
+
+
+# -------------------------------------------------------------------------------------- retries
+
+
+def _transient(err: BaseException) -> bool:
+    text = str(err).lower()
+    if "database is locked" in text or "database is busy" in text:
+        return True
+    if isinstance(err, MlflowException):
+        return err.error_code == "TEMPORARILY_UNAVAILABLE"
+    return isinstance(err, ConnectionError | TimeoutError)
+
+
+def retrying(fn: Callable[..., T], *args: Any, attempts: int = 8, **kwargs: Any) -> T:
+    """Call ``fn``, retrying transient store errors (SQLite "database is locked", a busy server).
+
+    SQLite serialises writers; MLflow already waits 20 s on a lock (``busy_timeout``), so a retry
+    here is for the rare longer contention, with jittered exponential back-off.
+    """
+    for attempt in range(attempts):
+        try:
+            return fn(*args, **kwargs)
+        except Exception as err:
+            if attempt == attempts - 1 or not _transient(err):
+                raise
+            time.sleep(min(10.0, 0.2 * 2**attempt) * (0.5 + random.random()))
+    raise AssertionError("unreachable")
+
+
+# ----------------------------------------------------------------------------------- the schema
+
+
+@functools.cache
+def package_version() -> str:
+    """The installed package's version, or pyproject.toml's when running from a source tree."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("hashsarsa")
+    except PackageNotFoundError:
+        import tomllib
+
+        pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+        try:
+            return str(tomllib.loads(pyproject.read_text())["project"]["version"])
+        except (OSError, KeyError, tomllib.TOMLDecodeError):
+            return "unknown"
+
+
+def _param(v: Any) -> str:
+    if v is None:
+        return "None"
+    if isinstance(v, tuple | list | dict):
+        return json.dumps(list(v) if isinstance(v, tuple) else v, sort_keys=True)
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def trial_params(config: TrialConfig, feature_kind: str = "tiles") -> dict[str, str]:
+    """The MLflow params of a trial: YAML names (``lambda``, not ``lambda_``), values as strings."""
+    c = config
+    return {
+        "env_id": c.env_id,
+        "hashing": c.hashing,
+        "m": _param(c.m),
+        "alpha": _param(float(c.alpha)),
+        "lambda": _param(float(c.lambda_)),
+        "gamma": _param(float(c.gamma)),
+        "epsilon": _param(float(c.epsilon)),
+        "episodes": _param(c.episodes),
+        "eval_episodes": _param(c.eval_episodes),
+        "seed": _param(c.seed),
+        "hash_seed": _param(c.resolved_hash_seed),
+        "features": feature_kind,
+        "tilings": _param(c.tilings),
+        "bins": _param(c.bins),
+        "low": _param(c.low),
+        "high": _param(c.high),
+        "traces": c.traces,
+        "layout": c.layout,
+        "max_episode_steps": _param(c.max_episode_steps),
+        "max_steps": _param(c.max_steps),
+        "max_frames": _param(getattr(c, "max_frames", None)),
+        "protocol": str(getattr(c, "protocol", "")),
+        "path": c.path,
+        "env_kwargs": _param(dict(c.env_kwargs)),
+        "version": package_version(),
+    }
+
+
+def result_metrics(result: TrialResult) -> dict[str, float]:
+    """The summary metrics of a trial (NaN-free: a value that does not exist is left out)."""
+    out = {
+        "steps_per_second": float(result.steps_per_second),
+        "steps": float(result.steps),
+        "seconds": float(result.seconds),
+        "episodes_run": float(result.episode_returns.size),
+    }
+    if result.episode_returns.size:
+        out["final_score"] = result.final_score(500)
+    if result.eval_returns.size:
+        out["eval_return_mean"] = float(result.eval_returns.mean())
+        out["eval_length_mean"] = float(result.eval_lengths.mean())
+    if result.diverged_episode is not None:
+        out["diverged_episode"] = float(result.diverged_episode)
+    for k, v in getattr(result, "extra", {}).items():  # learner-specific numbers, e.g. Atari frames
+        if k not in out and isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v):
+            out[k] = float(v)
+    return out
+
+
+def curve_csv(result: TrialResult) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["episode", "return", "length"])
+    for i, (r, n) in enumerate(zip(result.episode_returns.tolist(), result.episode_lengths.tolist(), strict=True)):
+        w.writerow([i, repr(float(r)), int(n)])
+    return buf.getvalue()
+
+
+def config_document(spec_name: str, trial: Trial, feature_kind: str, attempt: int) -> dict[str, Any]:
+    d = trial.config.to_dict()
+    d["lambda"] = d.pop("lambda_")
+    return {
+        "sweep": spec_name,
+        "trial_key": trial.key,
+        "cell": trial.cell,
+        "trial": trial.index,
+        "attempt": attempt,
+        "features": feature_kind,
+        "version": package_version(),
+        "config": d,
+    }
+
+
+def _chunks(items: list[T], n: int) -> Iterator[list[T]]:
+    for i in range(0, len(items), n):
+        yield items[i : i + n]
+
+
+def _now_ms() -> int:
+    return int(time.time() * 1000)
+
+
+# ------------------------------------------------------------------------------------ the store
+
+
+@dataclass
+class TrialRecord:
+    """What one trial attempt produced, as the driver sees it (no arrays)."""
+
+    key: str
+    status: str  # "completed" | "diverged" | "failed" | "skipped" | "lost"
+    run_id: str | None = None
+    steps: int = 0
+    seconds: float = 0.0
+    metrics: dict[str, float] | None = None
+    error: str | None = None
+    log_seconds: float = 0.0  # worker time spent on MLflow for this trial
+
+
+class Tracking:
+    """An MLflow store, with the sweep's reads and writes on it.  Every call retries transient errors."""
+
+    def __init__(self, uri: str) -> None:
+        self.uri = uri
+        self.client = MlflowClient(tracking_uri=uri)
+
+    def _call(self, name: str, *args: Any, **kwargs: Any) -> Any:
+        return retrying(getattr(self.client, name), *args, **kwargs)
+
+    # -- experiments and the parent run ------------------------------------------------------
+
+    def prepare(self) -> None:
+        """Open the store (creating an SQLite database) and set SQLite to WAL mode.
+
+        WAL lets the UI and the driver read while an actor writes; the mode is kept in the file.
+        """
+        path = sqlite_path(self.uri)
+        retrying(self.client.search_experiments, max_results=1)
+        if path is not None and path.exists():
+            import sqlite3
+
+            con = sqlite3.connect(path, timeout=30)
+            try:
+                con.execute("PRAGMA journal_mode=WAL")
+            finally:
+                con.close()
+
+    def experiment_id(self, name: str, create: bool = True) -> str | None:
+        exp = self._call("get_experiment_by_name", name)
+        if exp is not None:
+            if exp.lifecycle_stage == "deleted":
+                raise TrackingError(
+                    f"experiment {name!r} is deleted but still in the store; restore it "
+                    f"(mlflow experiments restore --experiment-id {exp.experiment_id}), purge it "
+                    f"(mlflow gc --backend-store-uri {self.uri}), or give the sweep a new name"
+                )
+            return exp.experiment_id
+        if not create:
+            return None
+        location = None
+        path = sqlite_path(self.uri)
+        if path is not None:
+            # Artifacts beside the database rather than under the driver's working directory.
+            location = (path.parent / "mlruns" / slug(name)).resolve().as_uri()
+        try:
+            return self._call("create_experiment", name, artifact_location=location, tags={TAG_NAME: name})
+        except MlflowException as err:  # another driver created it first
+            exp = self._call("get_experiment_by_name", name)
+            if exp is None:
+                raise TrackingError(f"cannot create experiment {name!r}: {err}") from err
+            return exp.experiment_id
+
+    def parent_run(self, experiment_id: str, spec: SweepSpec) -> str:
+        """The sweep's parent run (created on first use), set RUNNING for this invocation."""
+        run_id = self.find_parent(experiment_id)
+        tags = {
+            TAG_NAME: spec.name,
+            TAG_ROLE: "parent",
+            "sweep.trials": str(len(spec.trials)),
+            "sweep.file": spec.source or "",
+        }
+        if spec.description:
+            tags[TAG_NOTE] = spec.description
+        if run_id is not None:
+            self._call("update_run", run_id, status="RUNNING")
+            self._call("log_batch", run_id, tags=[RunTag(k, v) for k, v in tags.items()])
+        else:
+            run = self._call("create_run", experiment_id, tags=tags, run_name=spec.name)
+            run_id = run.info.run_id
+        self._call("log_text", run_id, spec.text, "sweep.yaml")
+        return run_id
+
+    def find_parent(self, experiment_id: str) -> str | None:
+        runs = self.search(experiment_id, f"tags.`{TAG_ROLE}` = 'parent'", order_by=["attributes.start_time ASC"])
+        return runs[0].info.run_id if runs else None
+
+    def end_parent(self, run_id: str, status: str, metrics: dict[str, float]) -> None:
+        ts = _now_ms()
+        self._call("log_batch", run_id, metrics=[Metric(k, float(v), ts, 0) for k, v in metrics.items()])
+        self._call("set_terminated", run_id, status)
+
+    # -- searching ------------------------------------------------------------------------------
+
+    def search(self, experiment_id: str, filter_string: str = "", order_by: list[str] | None = None) -> list[Run]:
+        """Every matching run, across pages."""
+        out: list[Run] = []
+        token = None
+        while True:
+            page = self._call(
+                "search_runs",
+                [experiment_id],
+                filter_string=filter_string,
+                run_view_type=ViewType.ACTIVE_ONLY,
+                max_results=10_000,
+                order_by=order_by,
+                page_token=token,
+            )
+            out.extend(page)
+            token = page.token
+            if not token:
+                return out
+
+    def trial_runs(self, experiment_id: str, key: str | None = None) -> list[Run]:
+        """Every trial run of the experiment (or of one trial key), oldest first."""
+        f = f"tags.`{TAG_ROLE}` = 'trial'"
+        if key is not None:
+            f += f" and tags.`{TAG_KEY}` = '{_quote(key)}'"
+        return self.search(experiment_id, f, order_by=["attributes.start_time ASC"])
+
+    def mark_lost(self, runs: Iterable[Run], reason: str, status: str = "FAILED") -> int:
+        """Terminate runs a lost attempt left RUNNING; they are never counted as results."""
+        n = 0
+        for run in runs:
+            if run.info.status != "RUNNING":
+                continue
+            self._call(
+                "log_batch",
+                run.info.run_id,
+                tags=[RunTag(TAG_OUTCOME, "failed"), RunTag(TAG_ERROR, reason[:_MAX_TAG])],
+            )
+            self._call("set_terminated", run.info.run_id, status)
+            n += 1
+        return n
+
+    def deduplicate(self, experiment_id: str) -> int:
+        """Keep the first FINISHED run of each trial key and demote any later one to KILLED.
+
+        The driver never runs two attempts of a trial at once, so this finds nothing unless two
+        drivers ran the same sweep together or a node was cut off but kept running.
+        """
+        first: dict[str, str] = {}
+        n = 0
+        for run in self.trial_runs(experiment_id):
+            if run.info.status != "FINISHED":
+                continue
+            key = run.data.tags.get(TAG_KEY, "")
+            if key not in first:
+                first[key] = run.info.run_id
+                continue
+            self._call("log_batch", run.info.run_id, tags=[RunTag(TAG_DUPLICATE, first[key])])
+            self._call("set_terminated", run.info.run_id, "KILLED")
+            n += 1
+        return n
+
+    # -- one trial attempt (called in the actor) ---------------------------------------------
+
+    def start_trial(
+        self, experiment_id: str, parent_id: str, spec_name: str, trial: Trial, attempt: int, feature_kind: str
+    ) -> str:
+        tags = {
+            TAG_PARENT: parent_id,
+            TAG_NAME: spec_name,
+            TAG_ROLE: "trial",
+            TAG_KEY: trial.key,
+            TAG_CELL: trial.cell,
+            TAG_TRIAL: str(trial.index),
+            TAG_ATTEMPT: str(attempt),
+            TAG_WORKER: f"{socket.gethostname()}:{os.getpid()}",
+        }
+        run = self._call("create_run", experiment_id, tags=tags, run_name=trial.key)
+        run_id = run.info.run_id
+        params = [Param(k, v) for k, v in trial_params(trial.config, feature_kind).items()]
+        self._call("log_batch", run_id, params=params)
+        return run_id
+
+    def finish_trial(
+        self,
+        run_id: str,
+        spec_name: str,
+        trial: Trial,
+        result: TrialResult,
+        attempt: int,
+        feature_kind: str,
+        every: int = 1,
+    ) -> dict[str, float]:
+        """Log a trial's result and terminate its run FINISHED: the commit point of the trial.
+
+        ``every`` > 1 logs the per-episode metrics of every ``every``-th episode and the last.
+        """
+        ts = _now_ms()
+        summary = result_metrics(result)
+        metrics = [Metric(k, v, ts, 0) for k, v in summary.items()]
+        returns = result.episode_returns.tolist()
+        lengths = result.episode_lengths.tolist()
+        steps = list(range(0, len(returns), every))
+        if returns and steps[-1] != len(returns) - 1:
+            steps.append(len(returns) - 1)
+        metrics += [Metric("episode_return", float(returns[i]), ts, i) for i in steps]
+        metrics += [Metric("episode_length", float(lengths[i]), ts, i) for i in steps]
+        self._call("log_text", run_id, curve_csv(result), "curve.csv")
+        self._call("log_dict", run_id, config_document(spec_name, trial, feature_kind, attempt), "config.json")
+        chunks = list(_chunks(metrics, _MAX_METRICS))
+        for i, chunk in enumerate(chunks):
+            tags = [RunTag(TAG_OUTCOME, result.outcome)] if i == len(chunks) - 1 else []
+            self._call("log_batch", run_id, metrics=chunk, tags=tags)
+        # A driver that took this attempt for lost (and marked its run FAILED) has, or will have,
+        # run the trial again: finishing it now would make a second FINISHED run.
+        if self.status(run_id) != "RUNNING":
+            raise TrackingError(f"run {run_id} was terminated by a driver while its trial ran")
+        self._call("set_terminated", run_id, "FINISHED")
+        return summary
+
+    def fail_trial(
+        self, run_id: str, spec_name: str, trial: Trial, err: BaseException, attempt: int, feature_kind: str
+    ) -> str:
+        """Record a trial that raised: FAILED, with its traceback."""
+        tb = "".join(traceback.format_exception(err))
+        self._call("log_text", run_id, tb, "traceback.txt")
+        self._call("log_dict", run_id, config_document(spec_name, trial, feature_kind, attempt), "config.json")
+        message = f"{type(err).__name__}: {err}"
+        self._call("log_batch", run_id, tags=[RunTag(TAG_OUTCOME, "failed"), RunTag(TAG_ERROR, message[:_MAX_TAG])])
+        self._call("set_terminated", run_id, "FAILED")
+        return message
+
+    def status(self, run_id: str) -> str:
+        return self._call("get_run", run_id).info.status
+
+
+def _quote(value: str) -> str:
+    if "'" in value:
+        raise TrackingError(f"value {value!r} cannot be used in an MLflow filter (it holds a quote)")
+    return value
+
+
+def finished(runs: Iterable[Run]) -> dict[str, Run]:
+    """The FINISHED run of each trial key (the first, should there ever be two)."""
+    out: dict[str, Run] = {}
+    for run in runs:
+        if run.info.status == RunStatus.to_string(RunStatus.FINISHED):
+            out.setdefault(run.data.tags.get(TAG_KEY, ""), run)
+    return out
