@@ -28,7 +28,7 @@ from pathlib import Path
 from agents.config import TrialConfig
 
 
-def _sweep_text(episodes: int, trials: int, every: int = 1) -> str:
+def _sweep_text(episodes: int, trials: int, every: int | str = "auto") -> str:
     return f"""\
 name: sweep-overhead
 seed: 1
@@ -90,9 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes / Ray CPUs (default: cores)")
     ap.add_argument(
         "--episode-metrics-every",
-        type=int,
-        default=1,
-        help="the sweep file's episode_metrics_every: 1 logs every episode's metrics (default: %(default)s)",
+        default="auto",
+        help="episode_metrics_every of the sweep file: auto (<= 250 points per metric) or k (default: %(default)s)",
     )
     args = ap.parse_args(argv)
 

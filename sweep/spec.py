@@ -125,7 +125,9 @@ class SweepSpec:
     :param trials_per_cell: the file's ``trials``.
     :param max_retries: how many times a trial whose worker was lost is run again.
     :param episode_metrics_every: log ``episode_return``/``episode_length`` for every k-th episode
-        (and the last); 1, the default, logs every episode.  ``curve.csv`` always has every episode.
+        (and the last); 1 logs every episode; 0 (the file's ``auto``, the default) picks k so that a
+        trial logs at most ``tracking.EPISODE_METRIC_POINTS`` points per metric.  ``curve.csv``
+        always has every episode.
     :param description: free text, shown as the parent run's description in MLflow.
     :param feature_kind: the file's ``features.kind``.
     :param trials: every trial, in grid order (cells in file order, then trial index).
@@ -267,7 +269,10 @@ class _Parser:
         seed = self._int("seed", 0, lo=0)
         trials = self._int("trials", 1, lo=1)
         max_retries = self._int("max_retries", DEFAULT_MAX_RETRIES, lo=0)
-        every = self._int("episode_metrics_every", 1, lo=1)
+        if self.doc.get("episode_metrics_every", "auto") == "auto":
+            every = 0
+        else:
+            every = self._int("episode_metrics_every", 1, lo=1)
         description = doc.get("description", "")
         if not isinstance(description, str):
             raise SpecError("description", f"must be a string; got {description!r}")

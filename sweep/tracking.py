@@ -88,6 +88,11 @@ TAG_RUN_NAME = "mlflow.runName"
 TAG_NOTE = "mlflow.note.content"
 
 _MAX_METRICS = 1000  # MLflow's per-request limit for log_batch
+# A logged metric point costs ~60 us of CPU in MLflow's SQL store, about as much as 100 Mountain Car
+# agent steps: a learned policy's whole episode.  "auto" thins the per-episode history to this many
+# points per metric (every k-th episode, the last always), which draws a learning curve in the UI
+# while curve.csv keeps every episode.
+EPISODE_METRIC_POINTS = 250
 _MAX_TAG = 5000
 
 T = TypeVar("T")
@@ -470,13 +475,16 @@ class Tracking:
     ) -> dict[str, float]:
         """Log a trial's result and terminate its run FINISHED: the commit point of the trial.
 
-        ``every`` > 1 logs the per-episode metrics of every ``every``-th episode and the last.
+        ``every`` > 1 logs the per-episode metrics of every ``every``-th episode and the last;
+        ``every`` = 0 chooses it so that at most ``EPISODE_METRIC_POINTS`` points are logged per metric.
         """
         ts = _now_ms()
         summary = result_metrics(result)
         metrics = [Metric(k, v, ts, 0) for k, v in summary.items()]
         returns = result.episode_returns.tolist()
         lengths = result.episode_lengths.tolist()
+        if every == 0:
+            every = max(1, -(-len(returns) // EPISODE_METRIC_POINTS))
         steps = list(range(0, len(returns), every))
         if returns and steps[-1] != len(returns) - 1:
             steps.append(len(returns) - 1)
