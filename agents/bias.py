@@ -103,39 +103,31 @@ def chunk_params(seed: int, chunk: int, count: int) -> np.ndarray:
 
 
 @nb.njit(cache=True)
-def _replay(agent, ids, actions, rewards, terminal, key_b, key_s, per_action, m, n_actions, q_out):
-    """SARSA(0) along the trajectory with buckets/signs of local keys; writes Q(s_t, a_t) into q_out."""
+def _replay(agent, idx, sgn, rewards, terminal, q_out):
+    """SARSA(0) along a trajectory whose hashed features are idx/sgn [T+1, k]; writes Q(s_t, a_t) to q_out."""
     theta = agent[0]
     gamma = agent[6][1]
-    k = ids.shape[1]
-    cur_idx = np.empty(k, dtype=np.int64)
-    cur_sgn = np.empty(k, dtype=np.float64)
-    nxt_idx = np.empty(k, dtype=np.int64)
-    nxt_sgn = np.empty(k, dtype=np.float64)
-    _features(ids[0], actions[0], key_b, key_s, per_action, m, n_actions, cur_idx, cur_sgn)
+    k = idx.shape[1]
     for t in range(rewards.shape[0]):
-        q = q_value(theta, cur_idx, cur_sgn, k)
+        q = q_value(theta, idx[t], sgn[t], k)
         q_out[t] = q
-        _features(ids[t + 1], actions[t + 1], key_b, key_s, per_action, m, n_actions, nxt_idx, nxt_sgn)
         if terminal[t]:
             delta = rewards[t] - q
         else:
-            delta = rewards[t] + gamma * q_value(theta, nxt_idx, nxt_sgn, k) - q
-        learn(agent, cur_idx, cur_sgn, k, k, delta)
-        cur_idx[:] = nxt_idx
-        cur_sgn[:] = nxt_sgn
+            delta = rewards[t] + gamma * q_value(theta, idx[t + 1], sgn[t + 1], k) - q
+        learn(agent, idx[t], sgn[t], k, k, delta)
 
 
-@nb.njit(cache=True, inline="always")
-def _features(local_ids, a, key_b, key_s, per_action, m, n_actions, idx, sgn):
-    for j in range(local_ids.shape[0]):
-        if per_action:
-            idx[j] = key_b[local_ids[j]] * n_actions + a
-            sgn[j] = key_s[local_ids[j]]
-        else:
-            key = local_ids[j] * n_actions + a
-            idx[j] = key_b[key]
-            sgn[j] = key_s[key]
+@nb.njit(cache=True)
+def _hashed_trajectory(local_ids, actions, key_b, key_s, per_action, n_actions, idx, sgn):
+    """Table indices and signs of phi~(s_t, a_t) for every step, from the hashes of the local keys."""
+    for t in range(local_ids.shape[0]):
+        a = actions[t]
+        for j in range(local_ids.shape[1]):
+            u = local_ids[t, j]
+            key = u if per_action else u * n_actions + a
+            idx[t, j] = key_b[key] * n_actions + a if per_action else key_b[key]
+            sgn[t, j] = key_s[key]
 
 
 @nb.njit(cache=True, parallel=True)
@@ -152,8 +144,10 @@ def bias_sums(params, local_ids, uniq, actions, rewards, terminal, q_full, n_act
     for blk in nb.prange(n_blocks):
         size = m * (n_actions if per_action else 1)
         key_b = np.empty(n_keys, dtype=np.int64)
-        ones = np.ones(n_keys, dtype=np.float64)
         key_s = np.empty(n_keys, dtype=np.float64)
+        idx = np.empty(local_ids.shape, dtype=np.int64)
+        sgn = np.empty(local_ids.shape, dtype=np.float64)
+        ones = np.ones(local_ids.shape, dtype=np.float64)
         q_hat = np.empty(T, dtype=np.float64)
         agent = (
             np.zeros(size), np.zeros(size, dtype=np.int64), np.zeros(size), np.full(size, -1, dtype=np.int64),
@@ -165,10 +159,11 @@ def bias_sums(params, local_ids, uniq, actions, rewards, terminal, q_full, n_act
                 key = uniq[u] if per_action else uniq[u // n_actions] * n_actions + u % n_actions
                 key_b[u] = bucket(STANDARD, params[i], m, key)
                 key_s[u] = sign(TUG_OF_WAR, params[i], key)
+            _hashed_trajectory(local_ids, actions, key_b, key_s, per_action, n_actions, idx, sgn)
             for method in range(2):
                 agent[0][:] = 0.0
-                _replay(agent, local_ids, actions, rewards, terminal, key_b, ones if method == 0 else key_s,
-                        per_action, m, n_actions, q_hat)
+                # standard hashing is tug-of-war's h with every sign +1
+                _replay(agent, idx, ones if method == 0 else sgn, rewards, terminal, q_hat)
                 for t in range(T):
                     d = q_hat[t] - q_full[t]
                     partial[blk, method, 0, t] += d
@@ -191,9 +186,11 @@ def full_vector_values(traj: Trajectory, alpha: float, gamma: float, per_action:
     key_b = Hasher("none", m, 0).buckets(keys)
     agent = make_agent_state(traj.n_actions, Hasher("none", m, 0), layout="per_action" if per_action else "shared",
                              alpha=alpha, gamma=gamma, lambda_=0.0, epsilon=0.0, divergence_limit=np.inf)
+    idx = np.empty(local.shape, dtype=np.int64)
+    sgn = np.empty(local.shape, dtype=np.float64)
+    _hashed_trajectory(local, traj.actions, key_b, np.ones(key_b.shape[0]), per_action, traj.n_actions, idx, sgn)
     q = np.zeros(traj.steps)
-    _replay(agent, local, traj.actions, traj.rewards, traj.terminal, key_b, np.ones(key_b.shape[0]), per_action,
-            m, traj.n_actions, q)
+    _replay(agent, idx, sgn, traj.rewards, traj.terminal, q)
     return q
 
 
