@@ -59,3 +59,20 @@ def test_cli_writes_csv_and_figure(tmp_path):
 def test_cli_refuses_bad_arguments():
     p = subprocess.run([sys.executable, "-m", "sweep.cli", "bias", "--m", "0"], capture_output=True, text=True)
     assert p.returncode == 2 and "--m" in p.stderr
+
+
+def test_ray_chunks_give_the_same_sums_as_local_chunks(ray_local, mountain_car_trajectory):
+    """On Ray each chunk is a task; chunk seeds make the result independent of where chunks run."""
+    import argparse
+
+    from sweep.bias_cmd import compute
+
+    traj = mountain_car_trajectory
+    q = full_vector_values(traj, 0.01, 1.0)
+    args = argparse.Namespace(hash_functions=25_000, m=100, alpha=0.01, gamma=1.0, seed=0, layout="per_action",
+                              address=None)
+    local = compute(traj, q, args)
+    args.address = "auto"  # already connected: the session's local Ray
+    remote = compute(traj, q, args)
+    np.testing.assert_allclose(remote, local, rtol=1e-12, atol=1e-12)
+    assert np.abs(local).sum() > 0
