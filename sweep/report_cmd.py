@@ -1,4 +1,8 @@
-"""``sweep report NAME_OR_FILE``: per-configuration table and score-vs-m figure from MLflow."""
+"""``sweep report NAME_OR_FILE``: per-configuration table, the paper's figures and tests, from MLflow.
+
+Figure 2 and its per-m comparison for Mountain Car / Acrobot runs (Sec. 4.2.1); Figure 3, the
+normalised scores and the Welch counts for Atari runs (Sec. 4.2.2).  See ``sweep.report``.
+"""
 
 from __future__ import annotations
 
@@ -12,12 +16,17 @@ __all__ = ["add_parser", "main"]
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "report",
-        help="summarise a sweep's MLflow runs: summary.csv and a final-score-vs-m plot",
+        help="summarise a sweep's MLflow runs: summary.csv, the paper's Figure 2 or Figure 3, and Welch tests",
         description=(
             "Read a sweep's FINISHED trial runs from MLflow and write DIR/summary.csv (mean, 95%% CI "
             "and count of final_score and the eval metrics, and diverged counts, per configuration) "
-            "and DIR/final_score_vs_m-ENV.png (best non-diverged alpha per hashing method and m); "
-            "both are also logged as artifacts on the sweep's parent run."
+            "and DIR/final_score_vs_m-ENV.png (best non-diverged alpha per hashing method and m).  "
+            "Mountain Car / Acrobot runs add Figure 2 (DIR/performance_vs_m.png and .csv: evaluation "
+            "steps to goal of the best never-diverged alpha against m, 95%% bands, the random agent) "
+            "and DIR/comparison.csv (per m, two-sided Welch test at 95%%).  Atari runs add "
+            "DIR/normalized_scores.csv, DIR/score_distribution.png (Figure 3) and DIR/welch.csv (per m, "
+            "games where tug-of-war is better / worse / not different at 99%%).  Every file is also "
+            "logged on the sweep's parent run, under report/."
         ),
     )
     p.add_argument("sweep", metavar="NAME_OR_FILE", help="the sweep's name, or its sweep file")
@@ -61,11 +70,34 @@ def main(args: argparse.Namespace) -> int:
     except TrackingError as err:
         print(f"sweep report: {err}", file=sys.stderr)
         return 2
-    shown = [c for c in rep.table.columns if c != "cell" and not c.endswith("_n")]
+    # Columns with no value at all (the eval metrics of an Atari sweep) stay in summary.csv only.
+    shown = [c for c in rep.table.columns if c != "cell" and not c.endswith("_n") and rep.table[c].notna().any()]
     lead = shown[: shown.index("trials")] if "trials" in shown else shown
     cols = lead + [c for c in shown if c in ("trials", "diverged", "failed") or c.endswith(("_mean", "_ci95"))]
     with pd.option_context("display.width", 200, "display.max_columns", 50, "display.float_format", "{:.2f}".format):
         print(rep.table[cols].to_string(index=False))
+        if not rep.comparison.empty:
+            print(
+                "\nFigure 2 (Sec. 4.2.1): evaluation steps to goal at the best never-diverged alpha; "
+                "tug-of-war vs standard, two-sided Welch test at 95%"
+            )
+            shown = ["env_id", "m", "standard_alpha", "standard_steps", "tug_of_war_alpha", "tug_of_war_steps"]
+            print(
+                rep.comparison[shown + ["verdict"]]
+                .assign(p_value=rep.comparison["p_value"].map(lambda p: f"{p:.3g}"))
+                .to_string(index=False)
+            )
+            for env_id, level in rep.performance.groupby("env_id", sort=False)["random_agent_steps"].first().items():
+                print(f"random agent on {env_id}: {level:.1f} steps (mean of 500 episodes)")
+        if not rep.welch.empty:
+            games = rep.scores["game"].nunique()
+            print(f"\nAtari (Sec. 4.2.2), {games} games: tug-of-war vs standard per game, two-tailed Welch test at 99%")
+            print(rep.welch.to_string(index=False))
+            mean_z = rep.scores.groupby(["hashing", "m", "alpha"])["z"].agg(["mean", "count"])
+            print("\nmean inter-algorithm normalised score z per configuration (count = games with a score)")
+            print(mean_z.reset_index().rename(columns={"mean": "mean_z", "count": "games"}).to_string(index=False))
+    for note in rep.notes:
+        print(f"note: {note}")
     for f in rep.files:
         print(f"wrote {f}")
     if rep.parent_run_id:

@@ -14,6 +14,16 @@ leaves the existing trials' keys and seeds unchanged.
 Validation happens here, before anything starts: every expanded trial is built as a ``TrialConfig``
 and its ``ConfigError`` is reported under the YAML key (``lambda``, ``features.tilings``,
 ``m[1]``, ``cases[2].alpha``) that supplied the bad value.
+
+Feature kinds (``features.kind``): ``tiles`` (grid tile coding of an observation vector, Sec. 4.2.1)
+for every non-Atari environment, and ``atari`` (the exhaustive colour-pattern features of the
+screen, Sec. 4.2.2; ``features.atari``) for ``ALE/...`` ids, with no other feature settings.  A file
+has one kind; left out, it is ``atari`` when every env id is an ``ALE/...`` id and ``tiles``
+otherwise.  Under ``atari``, ``eval_episodes`` defaults to 0 (the paper scores Atari agents on their
+last 500 training episodes), and the settings the Atari learner does not use are refused rather
+than ignored: ``env.max_episode_steps`` (the ALE ends every episode at 18,000 frames under both
+protocols), ``env.kwargs`` and ``max_steps`` (its budget is ``max_frames``).  Conversely
+``max_frames`` and ``protocol`` are refused under ``tiles``.
 """
 
 from __future__ import annotations
@@ -50,7 +60,13 @@ GRID_KEYS = ("env.id", "hashing", "m", "alpha")
 CASE_KEYS = ("env.id", "hashing", "m", "alpha", "lambda", "gamma", "epsilon", "traces", "layout")
 """The settings one entry of ``cases:`` may pin (``env.id`` is written ``env: {id: ...}``)."""
 
-FEATURE_KINDS = ("tiles",)
+FEATURE_KINDS = ("tiles", "atari")
+"""``tiles``: tile coding of an observation vector; ``atari``: colour patterns of an ``ALE/...`` screen."""
+
+# Settings that only one feature kind's learner reads; the other kind refuses them.
+_TILES_ONLY = ("env.max_episode_steps", "env.kwargs", "max_steps")
+_ATARI_ONLY = ("max_frames", "protocol")
+_ATARI_EVAL_EPISODES = 0  # the paper scores Atari agents on training (Sec. 4.2.2); no evaluation phase
 DEFAULT_MAX_RETRIES = 3
 
 # YAML key -> TrialConfig field, for the per-trial settings.
@@ -278,12 +294,13 @@ class _Parser:
             raise SpecError("description", f"must be a string; got {description!r}")
 
         self._env(doc.get("env"))
-        kind = self._features(doc.get("features", {}))
+        given_kind = self._features(doc.get("features", {}))
         for key in _FLAT_KEYS:
             if key in doc:
                 self._setting(key, doc[key])
 
         cases = self._cases(doc.get("cases"))
+        kind = self._feature_kind(given_kind, cases)
         for key in ("hashing", "m", "alpha"):
             if key not in self.fixed and key not in self.axes and any(key not in c for c in cases):
                 raise SpecError(key, "required: give it at the top level or in every entry of cases")
@@ -323,7 +340,8 @@ class _Parser:
             if key in env:
                 self._setting(f"env.{key}", env[key])
 
-    def _features(self, features: Any) -> str:
+    def _features(self, features: Any) -> str | None:
+        """Record the tile settings; return the given ``features.kind``, or None if it is left out."""
         if features is None:
             features = {}
         if not isinstance(features, Mapping):
@@ -331,12 +349,67 @@ class _Parser:
         for key in features:
             if key not in _FEATURE_KEYS:
                 raise _unknown(str(key), _FEATURE_KEYS, "features.")
-        kind = features.get("kind", "tiles")
-        if kind not in FEATURE_KINDS:
+        kind = features.get("kind")
+        if kind is not None and kind not in FEATURE_KINDS:
             raise SpecError("features.kind", f"must be one of {', '.join(FEATURE_KINDS)}; got {kind!r}")
         for key in ("tilings", "bins", "low", "high"):
             if key in features:
                 self._setting(f"features.{key}", features[key])
+        return kind
+
+    def _feature_kind(self, given: str | None, cases: list[dict[str, tuple[Any, str]]]) -> str:
+        """The file's feature kind, checked against every env id it names and against its settings."""
+        ids = list(self.axes.get("env.id", []))
+        if "env.id" in self.fixed:
+            ids.append(self.fixed["env.id"])
+        ids += [case["env.id"] for case in cases if "env.id" in case]
+        atari = [(v, o) for v, o in ids if v.startswith("ALE/")]
+        other = [(v, o) for v, o in ids if not v.startswith("ALE/")]
+        if given is None:
+            if atari and other:
+                raise SpecError(
+                    "features.kind",
+                    f"the file mixes Atari games ({atari[0][0]} at {atari[0][1]}) and other environments "
+                    f"({other[0][0]} at {other[0][1]}), which need different features (atari, tiles); "
+                    "a sweep file has one kind: split it into two files",
+                )
+            kind = "atari" if atari else "tiles"
+        else:
+            kind = given
+        if kind == "atari" and other:
+            v, o = other[0]
+            raise SpecError(
+                "features.kind",
+                f"atari (colour patterns of the Atari screen) needs ALE/... environment ids; {v} ({o}) is not "
+                "one: use kind: tiles",
+            )
+        if kind == "tiles" and atari:
+            v, o = atari[0]
+            raise SpecError(
+                "features.kind",
+                f"tiles (tile coding of an observation vector) cannot be used with the Atari game {v} ({o}): "
+                "use kind: atari, or leave features out",
+            )
+        if kind == "atari":
+            for key in ("features.tilings", "features.bins", "features.low", "features.high"):
+                if key in self.fixed:
+                    raise SpecError(
+                        key, "kind atari takes no other feature settings (its features are fixed, Sec. 4.2.2)"
+                    )
+            why = {
+                "env.max_episode_steps": "the ALE ends every Atari episode at 18,000 frames under both protocols",
+                "env.kwargs": "the Atari learner drives the ALE directly (agents.atari.make_ale); use protocol",
+                "max_steps": "the Atari budget is max_frames (emulator frames, 5 per agent step)",
+            }
+            for key in _TILES_ONLY:
+                if key in self.fixed and self.fixed[key][0] != {}:
+                    raise SpecError(key, f"does not apply to Atari: {why[key]}")
+            if "eval_episodes" not in self.fixed:
+                self.fixed["eval_episodes"] = (_ATARI_EVAL_EPISODES, "eval_episodes")
+        else:
+            for key in _ATARI_ONLY:
+                if key in self.fixed:
+                    raise SpecError(key, "applies to Atari games only (features.kind: atari)")
         return kind
 
     def _setting(self, key: str, value: Any) -> None:

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import textwrap
+from pathlib import Path
 
 import pytest
 
-from sweep.spec import SpecError, parse_spec
+from sweep.spec import SpecError, load_spec, parse_spec
+
+REPO = Path(__file__).resolve().parents[1]
 
 MINIMAL = textwrap.dedent(
     """\
@@ -178,3 +181,143 @@ def test_cli_dry_run_lists_the_trials(tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.count("trial=") == 8
     assert not (tmp_path / "mlflow.db").exists()
+
+
+# ------------------------------------------------------------------------------ features.kind: atari
+
+ATARI = textwrap.dedent(
+    """\
+    name: atari-mini
+    env: {id: [ALE/Pong-v5, ALE/Breakout-v5]}
+    features: {kind: atari}
+    cases:
+      - {hashing: standard, m: 1000, alpha: 0.01}
+      - {hashing: tug_of_war, m: 1000, alpha: 0.5}
+    lambda: 0.0
+    gamma: 0.999
+    epsilon: 0.05
+    episodes: 100
+    max_frames: 50000
+    """
+)
+
+# The paper's 55 games (issue 5, Sec. 4.2.2), as ALE ROM names.
+TRAINING_GAMES = ["asterix", "beam_rider", "freeway", "seaquest", "space_invaders"]
+TEST_GAMES = (
+    "alien amidar assault asteroids atlantis bank_heist battle_zone berzerk bowling boxing breakout carnival "
+    "centipede chopper_command crazy_climber demon_attack double_dunk elevator_action enduro fishing_derby "
+    "frostbite gopher gravitar hero ice_hockey jamesbond journey_escape kangaroo krull kung_fu_master "
+    "montezuma_revenge ms_pacman name_this_game pong pooyan private_eye qbert riverraid road_runner robotank "
+    "skiing star_gunner tennis time_pilot tutankham up_n_down venture video_pinball wizard_of_wor zaxxon"
+).split()
+PAPER_CASES = {
+    ("standard", 1000, 0.01),
+    ("standard", 5000, 0.05),
+    ("standard", 20000, 0.2),
+    ("tug_of_war", 1000, 0.5),
+    ("tug_of_war", 5000, 0.5),
+    ("tug_of_war", 20000, 0.5),
+}
+
+
+def test_atari_kind_takes_ale_ids_and_scores_on_training():
+    spec = parse_spec(ATARI)
+    assert spec.feature_kind == "atari"
+    assert len(spec.trials) == 4
+    c = spec.trials[0].config
+    assert (c.env_id, c.eval_episodes, c.max_frames, c.protocol, c.tilings) == ("ALE/Pong-v5", 0, 50000, "paper", None)
+    # An explicit eval_episodes is kept; kind is inferred from the ids when features is left out.
+    assert parse_spec(ATARI + "eval_episodes: 3\n").trials[0].config.eval_episodes == 3
+    inferred = parse_spec(ATARI.replace("features: {kind: atari}\n", ""))
+    assert inferred.feature_kind == "atari" and inferred.trials[0].config.eval_episodes == 0
+    assert parse_spec(MINIMAL.replace("features: {kind: tiles, tilings: 10, bins: 9}\n", "")).feature_kind == "tiles"
+    assert parse_spec(MINIMAL).trials[0].config.eval_episodes == 20
+
+
+def _atari(**changes) -> str:
+    lines = [ln for ln in ATARI.splitlines() if ln.split(":")[0] not in changes]
+    return "\n".join(lines + [f"{k}: {v}" for k, v in changes.items()]) + "\n"
+
+
+@pytest.mark.parametrize(
+    ("text", "key", "reason"),
+    [
+        (_atari(features="{kind: tiles}"), "features.kind", "cannot be used with the Atari game ALE/Pong-v5"),
+        (_atari(features="{kind: atari, tilings: 10}"), "features.tilings", "no other feature settings"),
+        (_atari(env="{id: [ALE/Pong-v5, MountainCar-v0]}"), "features.kind", "MountainCar-v0 (env.id[1]) is not one"),
+        (
+            _atari(env="{id: [ALE/Pong-v5, MountainCar-v0]}", features="{}"),
+            "features.kind",
+            "mixes Atari games (ALE/Pong-v5 at env.id[0]) and other environments (MountainCar-v0 at env.id[1])",
+        ),
+        (
+            ATARI.replace("- {hashing: standard, m: 1000", "- {env: {id: Acrobot-v1}, hashing: standard, m: 1000"),
+            "features.kind",
+            "Acrobot-v1 (cases[0].env.id)",
+        ),
+        (_atari(env="{id: ALE/Pong-v5, max_episode_steps: 5000}"), "env.max_episode_steps", "18,000 frames"),
+        (_atari(env="{id: ALE/Pong-v5, kwargs: {mode: 1}}"), "env.kwargs", "does not apply to Atari"),
+        (_atari(max_steps=1000), "max_steps", "max_frames"),
+        (_atari(env="{id: ALE/NoSuchGame-v5}"), "env.id", "unknown environment id"),
+        (_mutate(features="{kind: atari}"), "features.kind", "needs ALE/... environment ids"),
+        (_mutate(max_frames=1000), "max_frames", "Atari games only"),
+        (_mutate(protocol="paper"), "protocol", "Atari games only"),
+    ],
+    ids=lambda v: v if isinstance(v, str) and len(v) < 30 else "",
+)
+def test_bad_atari_files_name_the_key_and_the_reason(text, key, reason):
+    with pytest.raises(SpecError) as info:
+        parse_spec(text)
+    assert info.value.key == key
+    assert reason in info.value.reason
+
+
+def test_the_55_game_ids_of_the_presets_are_in_the_ale_registry():
+    import ale_py
+    import gymnasium
+
+    gymnasium.register_envs(ale_py)
+    for preset in ("atari_paper", "atari_quick"):
+        spec = load_spec(REPO / "sweeps" / f"{preset}.yaml")
+        ids = list(dict.fromkeys(t.config.env_id for t in spec.trials))
+        assert len(ids) == 55
+        assert all(i in gymnasium.registry for i in ids)
+        assert [gymnasium.spec(i).kwargs["game"] for i in ids] == TRAINING_GAMES + TEST_GAMES
+    alpha = load_spec(REPO / "sweeps" / "atari_alpha_sweep.yaml")
+    assert [gymnasium.spec(i).kwargs["game"] for i in dict.fromkeys(t.config.env_id for t in alpha.trials)] == (
+        TRAINING_GAMES
+    )
+
+
+def test_atari_presets_follow_the_paper_and_fit_their_budgets():
+    paper = load_spec(REPO / "sweeps" / "atari_paper.yaml")
+    assert paper.feature_kind == "atari" and paper.trials_per_cell == 10
+    assert {(t.config.hashing, t.config.m, t.config.alpha) for t in paper.trials} == PAPER_CASES
+    for t in paper.trials:
+        c = t.config
+        assert (c.lambda_, c.gamma, c.epsilon, c.episodes, c.eval_episodes, c.protocol) == (
+            0.0,
+            0.999,
+            0.05,
+            10000,
+            0,
+            "paper",
+        )
+        assert c.max_frames is None
+    assert len(paper.trials) == 55 * 6 * 10
+
+    alpha = load_spec(REPO / "sweeps" / "atari_alpha_sweep.yaml")
+    alphas = sorted({t.config.alpha for t in alpha.trials})
+    assert {a for _, _, a in PAPER_CASES} <= set(alphas) and alphas[0] <= 0.01 and alphas[-1] >= 1.0
+    assert {(t.config.hashing, t.config.m) for t in alpha.trials} == {(h, m) for h, m, _ in PAPER_CASES}
+
+    quick = load_spec(REPO / "sweeps" / "atari_quick.yaml")
+    assert {(t.config.hashing, t.config.m, t.config.alpha) for t in quick.trials} == PAPER_CASES
+    assert quick.trials_per_cell == 2 and len(quick.trials) == 55 * 6 * 2
+    c = quick.trials[0].config
+    # More than one 18,000-frame episode fits, so every trial records at least one whole episode; each
+    # episode is at least one agent step (5 frames), so with these episodes the frame budget ends the trial.
+    assert 18_000 < c.max_frames and c.episodes * 5 >= c.max_frames
+    # The documented cost model: ~1.5 s start-up per trial plus max_frames / 5 frames per step at
+    # 1,200 agent steps/s on each of the 2 cores, within 45 minutes (the target is 1 hour).
+    assert len(quick.trials) * (1.5 + c.max_frames / 5 / 1200) / 2 < 45 * 60

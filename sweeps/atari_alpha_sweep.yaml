@@ -1,0 +1,34 @@
+# The alpha sweep on the 5 training games (Sec. 4.2.2: "We chose the step-size alpha using a parameter
+# sweep over the training games: we selected the best-performing alpha which never resulted in divergence
+# in the value function").  Both methods, m in {1,000, 5,000, 20,000}, alpha on a roughly log-spaced
+# 1-2-5 grid from 0.01 to 1.0 that contains the paper's values (0.01, 0.05, 0.2 for standard hashing,
+# 0.5 for tug-of-war).  alpha is divided by the number of active features k.
+#
+# Budget: a modest 1,000,000 emulator frames per trial (200,000 agent steps: 55 to several hundred episodes
+# depending on the game, not the paper's 10,000), 3 trials, so that divergence shows and the scores rank
+# the alphas.
+# 5 games x 2 methods x 3 m x 7 alpha x 3 trials = 630 trials of about 3 minutes of one core each
+# (~1,200 agent steps/s): about 30 core-hours, 15 hours on 2 cores, half an hour on 64.
+#
+#   sweep run sweeps/atari_alpha_sweep.yaml
+#   sweep report sweeps/atari_alpha_sweep.yaml --out reports/atari_alpha_sweep
+#
+# The report's alpha_selection.csv applies the paper's rule across the 5 games: per (hashing, m), the alpha
+# with the highest mean normalised score among the alphas that never diverged on any game.
+name: atari_alpha_sweep
+description: "Atari alpha sweep on the 5 training games, both methods, m in {1000, 5000, 20000}."
+seed: 2012
+env:
+  id: [ALE/Asterix-v5, ALE/BeamRider-v5, ALE/Freeway-v5, ALE/Seaquest-v5, ALE/SpaceInvaders-v5]
+features: {kind: atari}   # 1x1, 2x2, 3x3 single-colour patterns in 4x5 tiles, absolute and avatar-relative
+protocol: paper           # frame skip 5, no sticky actions, 18 actions, episodes capped at 18,000 frames
+lambda: 0.0               # SARSA(0)
+gamma: 0.999
+epsilon: 0.05
+hashing: [standard, tug_of_war]
+m: [1000, 5000, 20000]
+alpha: [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0]
+episodes: 10000           # more than fit in the frame budget: max_frames ends every trial
+max_frames: 1000000
+eval_episodes: 0
+trials: 3

@@ -1,0 +1,311 @@
+"""``sweep report`` on Atari runs (Sec. 4.2.2, Figure 3): normalised scores, score distributions and
+Welch counts, against an independent computation on scores planted in a real SQLite MLflow store.
+
+The runs are written the way a sweep writes them (``sweep.tracking.Tracking``: parent run, child
+runs with their tags, params, metrics and artifacts), from a sweep file with ``features.kind: atari``.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from agents.config import TrialResult
+from sweep.cli import main
+from sweep.report import game_name, make_report
+from sweep.spec import parse_spec
+from sweep.tracking import TAG_ROLE, Tracking
+
+SWEEP = """\
+name: atari-report-test
+seed: 7
+env: {id: [ALE/Pong-v5, ALE/Breakout-v5, ALE/MontezumaRevenge-v5, ALE/Freeway-v5, ALE/SpaceInvaders-v5]}
+features: {kind: atari}
+cases:
+  - {hashing: standard,   m: 1000, alpha: 0.01}
+  - {hashing: standard,   m: 5000, alpha: 0.05}
+  - {hashing: tug_of_war, m: 1000, alpha: 0.5}
+  - {hashing: tug_of_war, m: 5000, alpha: 0.5}
+lambda: 0.0
+gamma: 0.999
+epsilon: 0.05
+episodes: 600
+max_frames: 100000
+trials: 4
+"""
+
+# Planted per-trial final scores, per (game, hashing, m): one value per trial index.
+SCORES = {
+    # Tug-of-war clearly better at both m.
+    ("Pong", "standard", 1000): [-20.1, -19.5, -20.6, -19.8],
+    ("Pong", "standard", 5000): [-18.0, -17.2, -18.5, -17.9],
+    ("Pong", "tug_of_war", 1000): [-10.3, -9.1, -11.0, -10.2],
+    ("Pong", "tug_of_war", 5000): [-8.2, -7.9, -9.4, -8.8],
+    # Standard better at m = 1000, no significant difference at m = 5000.
+    ("Breakout", "standard", 1000): [10.2, 9.8, 10.5, 9.9],
+    ("Breakout", "standard", 5000): [8.0, 11.0, 6.0, 9.0],
+    ("Breakout", "tug_of_war", 1000): [5.1, 4.8, 5.3, 4.6],
+    ("Breakout", "tug_of_war", 5000): [7.0, 10.0, 9.5, 6.5],
+    # Every configuration scores 0 in every trial: the all-equal rule, and equal constants for Welch.
+    ("MontezumaRevenge", "standard", 1000): [0.0] * 4,
+    ("MontezumaRevenge", "standard", 5000): [0.0] * 4,
+    ("MontezumaRevenge", "tug_of_war", 1000): [0.0] * 4,
+    ("MontezumaRevenge", "tug_of_war", 5000): [0.0] * 4,
+    # Zero variance on both sides at m = 1000 (different constants), on one side at m = 5000.
+    ("Freeway", "standard", 1000): [0.0] * 4,
+    ("Freeway", "standard", 5000): [0.0] * 4,
+    ("Freeway", "tug_of_war", 1000): [21.0] * 4,
+    ("Freeway", "tug_of_war", 5000): [20.0, 21.0, 22.0, 21.0],
+    # Standard at m = 5000 has one FINISHED trial (the others FAILED): not testable there.
+    ("SpaceInvaders", "standard", 1000): [150.0, 162.0, 171.0, 149.0],
+    ("SpaceInvaders", "standard", 5000): [180.0, None, None, None],
+    ("SpaceInvaders", "tug_of_war", 1000): [240.0, 251.0, 228.0, 262.0],
+    ("SpaceInvaders", "tug_of_war", 5000): [201.0, 170.0, 215.0, 188.0],
+}
+# This trial diverged: its final score (over the episodes before divergence) still counts.
+DIVERGED = ("Pong", "standard", 5000, 3)
+
+
+def _result(config, score: float, diverged: bool) -> TrialResult:
+    """600 training episodes whose last 500 average exactly ``score`` (the first 100 are far off)."""
+    n = 300 if diverged else config.episodes
+    returns = np.concatenate([np.full(n - 500 if n > 500 else 0, -999.0), np.full(min(n, 500), score)])
+    return TrialResult(
+        config=config,
+        outcome="diverged" if diverged else "completed",
+        episode_returns=returns,
+        episode_lengths=np.full(returns.size, 700, dtype=np.int64),
+        eval_returns=np.zeros(0),
+        eval_lengths=np.zeros(0, dtype=np.int64),
+        steps=700 * returns.size,
+        seconds=1.0,
+        path="atari",
+        n_features=569_856_000,
+        diverged_episode=returns.size if diverged else None,
+        extra={"frames": 3500 * returns.size, "probe_frames": 0},
+    )
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory, _mlflow_template):
+    db = tmp_path_factory.mktemp("atari-report-store") / "mlflow.db"
+    shutil.copy(_mlflow_template, db)
+    uri = f"sqlite:///{db}"
+    spec = parse_spec(SWEEP)
+    assert spec.feature_kind == "atari" and spec.trials[0].config.eval_episodes == 0
+    tr = Tracking(uri)
+    tr.prepare()
+    exp = tr.experiment_id(spec.name)
+    parent = tr.parent_run(exp, spec)
+    for t in spec.trials:
+        c = t.config
+        cell = (game_name(c.env_id), c.hashing, c.m)
+        score = SCORES[cell][t.index]
+        run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
+        if score is None:
+            tr.fail_trial(run_id, spec.name, t, RuntimeError("emulator lost"), 1, spec.feature_kind)
+            continue
+        result = _result(c, score, (*cell, t.index) == DIVERGED)
+        # A thin per-episode history keeps the fixture fast; the report reads only final_score.
+        tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind, every=300)
+    tr.end_parent(parent, "FINISHED", {})
+    return spec, uri, parent
+
+
+@pytest.fixture(scope="module")
+def report(store, tmp_path_factory):
+    spec, uri, _ = store
+    out = tmp_path_factory.mktemp("atari-report")
+    return make_report(spec.name, uri, out), out
+
+
+def _planted() -> dict[tuple[str, str, int], np.ndarray]:
+    return {k: np.asarray([v for v in vs if v is not None], dtype=float) for k, vs in SCORES.items()}
+
+
+def _expected_z() -> dict[tuple[str, str, int], float]:
+    """z = (s - r_min) / (r_max - r_min) per game; 1 for every configuration of an all-equal game."""
+    planted = _planted()
+    means = {k: v.mean() for k, v in planted.items()}
+    z = {}
+    for game in {k[0] for k in means}:
+        s = {k: v for k, v in means.items() if k[0] == game}
+        lo, hi = min(s.values()), max(s.values())
+        for k, v in s.items():
+            z[k] = 1.0 if hi == lo else (v - lo) / (hi - lo)
+    return z
+
+
+def _expected_welch(level: float = 0.99) -> dict[int, dict[str, int]]:
+    """The documented counting rules, applied with scipy directly to the planted scores."""
+    planted = _planted()
+    counts: dict[int, dict[str, int]] = {}
+    for m in (1000, 5000):
+        c = counts.setdefault(m, {"better": 0, "worse": 0, "no_difference": 0})
+        for game in sorted({k[0] for k in planted}):
+            tow, std = planted[(game, "tug_of_war", m)], planted[(game, "standard", m)]
+            if tow.size < 2 or std.size < 2:
+                c["no_difference"] += 1
+                continue
+            if tow.var() == 0 and std.var() == 0:
+                significant = tow[0] != std[0]
+            else:
+                significant = stats.ttest_ind(tow, std, equal_var=False).pvalue < 1 - level
+            c["no_difference" if not significant else ("better" if tow.mean() > std.mean() else "worse")] += 1
+    return counts
+
+
+def test_normalized_scores_match_an_independent_computation(report):
+    rep, out = report
+    table = pd.read_csv(out / "normalized_scores.csv")
+    assert list(table.columns[:7]) == ["game", "hashing", "m", "score_mean", "score_std", "n", "z"]
+    planted, z = _planted(), _expected_z()
+    assert len(table) == len(planted) == 5 * 4
+    for row in table.itertuples():
+        key = (row.game, row.hashing, int(row.m))
+        x = planted[key]
+        assert row.n == x.size
+        assert row.score_mean == pytest.approx(x.mean(), rel=1e-12, abs=1e-12)
+        if x.size > 1:
+            assert row.score_std == pytest.approx(x.std(ddof=1), rel=1e-9, abs=1e-12)
+        else:
+            assert math.isnan(row.score_std)
+        assert row.z == pytest.approx(z[key], abs=1e-12)
+    # The all-equal rule: every configuration of Montezuma's Revenge gets z = 1.
+    assert (table[table["game"] == "MontezumaRevenge"]["z"] == 1.0).all()
+    # The diverged trial is counted, with the score of the episodes before divergence.
+    pong = table[(table["game"] == "Pong") & (table["hashing"] == "standard") & (table["m"] == 5000)]
+    assert int(pong["diverged"].iloc[0]) == 1 and int(pong["n"].iloc[0]) == 4
+
+
+def test_welch_counts_match_scipy_on_the_planted_scores(report):
+    rep, out = report
+    welch = pd.read_csv(out / "welch.csv")
+    assert list(welch.columns) == ["m", "better", "worse", "no_difference"]
+    expected = _expected_welch()
+    got = {
+        int(r.m): {"better": r.better, "worse": r.worse, "no_difference": r.no_difference} for r in welch.itertuples()
+    }
+    assert got == expected
+    # The planted games exercise every outcome, so the counts can tell the rules apart.
+    assert expected == {
+        1000: {"better": 3, "worse": 1, "no_difference": 1},
+        5000: {"better": 2, "worse": 0, "no_difference": 3},
+    }
+    games = pd.read_csv(out / "welch_games.csv").set_index(["m", "game"])
+    assert not games.loc[(5000, "SpaceInvaders"), "testable"]
+    assert games.loc[(5000, "SpaceInvaders"), "standard_n"] == 1
+    assert games.loc[(1000, "Freeway"), "p_value"] == 0.0
+    assert games.loc[(1000, "MontezumaRevenge"), "p_value"] == 1.0
+    tow, std = _planted()[("Pong", "tug_of_war", 1000)], _planted()[("Pong", "standard", 1000)]
+    assert games.loc[(1000, "Pong"), "p_value"] == pytest.approx(stats.ttest_ind(tow, std, equal_var=False).pvalue)
+
+
+def test_score_distribution_is_the_fraction_of_games_at_or_above_x(report):
+    rep, out = report
+    dist = pd.read_csv(out / "score_distribution.csv")
+    z = _expected_z()
+    games = len({k[0] for k in z})
+    for (hashing, m), g in dist.groupby(["hashing", "m"]):
+        zs = np.array([v for k, v in z.items() if k[1:] == (hashing, m)])
+        for x in (0.0, 0.25, 0.5, 0.9, 1.0):
+            (frac,) = g.loc[np.isclose(g["x"], x), "fraction"]
+            assert frac == pytest.approx((zs >= x).sum() / games)
+    assert dist["x"].min() == 0.0 and dist["x"].max() == 1.0
+    assert (dist[dist["x"] == 0.0]["fraction"] == 1.0).all()
+
+
+def test_atari_outputs_are_logged_on_the_parent_run_and_printed(store, tmp_path, capsys):
+    spec, uri, parent = store
+    assert main(["report", spec.name, "--tracking-uri", uri, "--out", str(tmp_path / "rep")]) == 0
+    printed = capsys.readouterr().out
+    assert "Welch test at 99%" in printed and "no_difference" in printed
+    assert (tmp_path / "rep" / "score_distribution.png").stat().st_size > 20_000
+    assert not (tmp_path / "rep" / "performance_vs_m.csv").exists()  # no Figure 2 for Atari runs
+    logged = {f.path for f in Tracking(uri).client.list_artifacts(parent, "report")}
+    want = {"normalized_scores.csv", "welch.csv", "score_distribution.png", "summary.csv"}
+    assert {f"report/{f}" for f in want} <= logged
+    # The child runs are the documented schema: the feature kind is a param, eval metrics are absent.
+    runs = Tracking(uri).trial_runs(Tracking(uri).experiment_id(spec.name))
+    finished = [r for r in runs if r.info.status == "FINISHED"]
+    assert len(finished) == 5 * 4 * 4 - 3
+    assert all(r.data.tags[TAG_ROLE] == "trial" and r.data.params["features"] == "atari" for r in finished)
+    assert all("eval_length_mean" not in r.data.metrics for r in finished)
+
+
+def test_game_names():
+    assert game_name("ALE/SpaceInvaders-v5") == "SpaceInvaders"
+    assert game_name("ALE/UpNDown-v5") == "UpNDown"
+    assert game_name("ALE/Pong") == "Pong"
+
+
+# ------------------------------------------------- an alpha sweep: the paper's game-independent alpha
+
+ALPHA_SWEEP = """\
+name: atari-alpha-test
+seed: 8
+env: {id: [ALE/Pong-v5, ALE/Freeway-v5]}
+features: {kind: atari}
+hashing: [standard, tug_of_war]
+m: 1000
+alpha: [0.1, 0.5]
+lambda: 0.0
+gamma: 0.999
+epsilon: 0.05
+episodes: 600
+trials: 2
+"""
+# (game, hashing, alpha) -> per-trial scores.  Standard's alpha 0.5 scores best but diverges once on
+# Freeway, so the rule must pick 0.1 for standard hashing and 0.5 for tug-of-war.
+ALPHA_SCORES = {
+    ("Pong", "standard", 0.1): [-15.0, -14.0],
+    ("Pong", "standard", 0.5): [-5.0, -6.0],
+    ("Pong", "tug_of_war", 0.1): [-12.0, -13.0],
+    ("Pong", "tug_of_war", 0.5): [-8.0, -7.0],
+    ("Freeway", "standard", 0.1): [10.0, 11.0],
+    ("Freeway", "standard", 0.5): [20.0, 19.0],
+    ("Freeway", "tug_of_war", 0.1): [5.0, 6.0],
+    ("Freeway", "tug_of_war", 0.5): [15.0, 16.0],
+}
+ALPHA_DIVERGED = ("Freeway", "standard", 0.5, 1)
+
+
+def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_path, tracking_uri):
+    spec = parse_spec(ALPHA_SWEEP)
+    tr = Tracking(tracking_uri)
+    exp = tr.experiment_id(spec.name)
+    parent = tr.parent_run(exp, spec)
+    for t in spec.trials:
+        c = t.config
+        cell = (game_name(c.env_id), c.hashing, c.alpha)
+        result = _result(c, ALPHA_SCORES[cell][t.index], (*cell, t.index) == ALPHA_DIVERGED)
+        run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
+        tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind, every=300)
+    rep = make_report(spec.name, tracking_uri, tmp_path / "out")
+
+    # Independently: z over all four configurations of each game, then the mean over games.
+    means = {k: np.mean(v) for k, v in ALPHA_SCORES.items()}
+    z = {}
+    for game in ("Pong", "Freeway"):
+        s = {k: v for k, v in means.items() if k[0] == game}
+        lo, hi = min(s.values()), max(s.values())
+        z.update({k: (v - lo) / (hi - lo) for k, v in s.items()})
+    selection = pd.read_csv(tmp_path / "out" / "alpha_selection.csv")
+    for row in selection.itertuples():
+        assert row.mean_z == pytest.approx(np.mean([z[(g, row.hashing, row.alpha)] for g in ("Pong", "Freeway")]))
+        assert row.diverged_games == int((row.hashing, row.alpha) == ("standard", 0.5))
+    chosen = {r.hashing: r.alpha for r in selection.itertuples() if r.selected}
+    assert chosen == {"standard": 0.1, "tug_of_war": 0.5}
+    # The cross-game analysis then runs on the selected configurations only.
+    assert set(zip(rep.scores["hashing"], rep.scores["alpha"], strict=True)) == set(chosen.items())
+    assert (rep.scores[rep.scores["hashing"] == "tug_of_war"]["z"] == 1.0).all()
+    assert set(rep.welch_games["standard_alpha"]) == {0.1}
+    for game in ("Pong", "Freeway"):
+        tow, std = ALPHA_SCORES[(game, "tug_of_war", 0.5)], ALPHA_SCORES[(game, "standard", 0.1)]
+        (p,) = rep.welch_games[rep.welch_games["game"] == game]["p_value"]
+        assert p == pytest.approx(stats.ttest_ind(tow, std, equal_var=False).pvalue)
