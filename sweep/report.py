@@ -459,9 +459,9 @@ def plot_performance(performance: pd.DataFrame, path: Path, name: str) -> Path:
             x = h["m"].to_numpy(dtype=float)
             half = np.nan_to_num(h["ci95"].to_numpy(dtype=float), nan=0.0)
             ax.plot(x, y, color=colour, linestyle=ls, marker=marker, label=hashing)
-            # An episode takes at least one step: a wide band's lower edge is clipped there, not lost
-            # below the log axis.
-            ax.fill_between(x, np.maximum(y - half, 1.0), y + half, color=colour, alpha=0.2, linewidth=0)
+            # A t-interval wider than its mean has no lower edge on a log axis: the band runs off the
+            # bottom of the panel (set below), which reads as "unbounded", not as "1 step".
+            ax.fill_between(x, np.maximum(y - half, 1e-3), y + half, color=colour, alpha=0.2, linewidth=0)
             gaps = x[~np.isfinite(y)]
             if gaps.size:
                 ax.plot(
@@ -477,6 +477,8 @@ def plot_performance(performance: pd.DataFrame, path: Path, name: str) -> Path:
         ax.axhline(level, color="0.2", linestyle=":", label=f"random agent ({level:,.0f})")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        lowest = np.nanmin(g["steps_mean"].to_numpy(dtype=float)) if g["steps_mean"].notna().any() else level
+        ax.set_ylim(0.5 * min(lowest, level), 1.5 * max(level, np.nanmax(g["steps_mean"].to_numpy(dtype=float))))
         plain = ticker.FuncFormatter(lambda v, _: f"{v:,.0f}")
         ax.xaxis.set_major_locator(ticker.FixedLocator(sorted(g["m"].unique())))
         ax.xaxis.set_major_formatter(plain)
@@ -489,7 +491,7 @@ def plot_performance(performance: pd.DataFrame, path: Path, name: str) -> Path:
         ax.set_title(env_id)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"{name}: best non-diverged α per (hashing, m); bands: 95% CI (Sec. 4.2.1, Figure 2)", fontsize=10)
+    fig.suptitle(f"{name}: best never-diverged α per (hashing, m), 95% CI bands", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
