@@ -57,7 +57,8 @@ from agents.sarsa import (
 from features import atari as fa
 from features.hashing import Hasher, bucket, sign
 
-__all__ = ["PROTOCOLS", "is_atari", "rom_name", "check_atari", "make_ale", "AtariAgent", "run_atari_trial"]
+__all__ = ["PROTOCOLS", "is_atari", "rom_name", "check_atari", "make_ale", "ale_for_rom", "AtariAgent",
+           "run_atari_trial"]
 
 PROTOCOLS = {
     "paper": dict(frame_skip=5, repeat_action_probability=0.0, max_episode_frames=18_000),
@@ -92,6 +93,11 @@ def check_atari(config: TrialConfig) -> None:
 
 def make_ale(env_id: str, protocol: str, seed: int):
     """An ``ale_py.ALEInterface`` with the ROM of ``env_id`` loaded under ``protocol``."""
+    return ale_for_rom(rom_name(env_id), protocol, seed)
+
+
+def ale_for_rom(rom: str, protocol: str = "paper", seed: int = 0):
+    """An ``ale_py.ALEInterface`` with ROM ``rom`` (e.g. ``breakout``) loaded under ``protocol``."""
     from ale_py import ALEInterface, LoggerMode, roms
 
     if protocol not in PROTOCOLS:
@@ -103,7 +109,7 @@ def make_ale(env_id: str, protocol: str, seed: int):
     ale.setInt("frame_skip", settings["frame_skip"])
     ale.setFloat("repeat_action_probability", settings["repeat_action_probability"])
     ale.setInt("max_num_frames_per_episode", settings["max_episode_frames"])
-    ale.loadROM(roms.get_rom_path(rom_name(env_id)))
+    ale.loadROM(roms.get_rom_path(rom))
     return ale
 
 

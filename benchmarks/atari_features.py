@@ -56,15 +56,9 @@ SPRITES = {
 
 
 def make_ale(game: str, seed: int):
-    from ale_py import ALEInterface, LoggerMode, roms
+    from agents.atari import ale_for_rom
 
-    ALEInterface.setLoggerMode(LoggerMode.Error)
-    ale = ALEInterface()
-    ale.setInt("random_seed", seed)
-    ale.setFloat("repeat_action_probability", 0.0)
-    ale.setInt("frame_skip", 5)
-    ale.loadROM(roms.get_rom_path(game))
-    return ale
+    return ale_for_rom(game, "paper", seed)
 
 
 def sprite_position(screen: np.ndarray, game: str) -> tuple[float, float] | None:

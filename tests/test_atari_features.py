@@ -180,14 +180,9 @@ def test_compiled_core_with_negative_avatar_row_gives_no_relative_features():
 
 
 def ale_frames(game: str, steps: int, seed: int = 0) -> list[np.ndarray]:
-    from ale_py import ALEInterface, LoggerMode, roms
+    from agents.atari import ale_for_rom
 
-    ALEInterface.setLoggerMode(LoggerMode.Error)
-    ale = ALEInterface()
-    ale.setInt("random_seed", seed)
-    ale.setFloat("repeat_action_probability", 0.0)
-    ale.setInt("frame_skip", 5)
-    ale.loadROM(roms.get_rom_path(game))
+    ale = ale_for_rom(game, "paper", seed)
     actions = ale.getLegalActionSet()
     rng = np.random.default_rng(seed)
     frames = [ale.getScreen()]

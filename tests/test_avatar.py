@@ -86,15 +86,9 @@ def test_frozen_game_gives_none():
 
 
 def make_ale(game: str, sticky: float = 0.0, seed: int = 0):
-    from ale_py import ALEInterface, LoggerMode, roms
+    from agents.atari import ale_for_rom
 
-    ALEInterface.setLoggerMode(LoggerMode.Error)
-    ale = ALEInterface()
-    ale.setInt("random_seed", seed)
-    ale.setFloat("repeat_action_probability", sticky)
-    ale.setInt("frame_skip", 5)
-    ale.loadROM(roms.get_rom_path(game))
-    return ale
+    return ale_for_rom(game, "machado2018" if sticky else "paper", seed)
 
 
 def sprite_position(screen: np.ndarray, colour: int, rows: slice, cols: slice) -> tuple[float, float] | None:
