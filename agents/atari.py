@@ -312,7 +312,12 @@ def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
     locator = AvatarLocator(ale, actions)
     sticky = settings["repeat_action_probability"] > 0
     frame_skip = settings["frame_skip"]
-    screen = np.zeros((fa.SCREEN_ROWS, fa.SCREEN_COLS), dtype=np.uint8)
+    rows, cols = ale.getScreenDims()[0], ale.getScreenDims()[1]
+    if cols != fa.SCREEN_COLS or rows < fa.SCREEN_ROWS:
+        raise RuntimeError(f"{config.env_id}: a {rows} x {cols} screen; the features need 210 x 160")
+    # Some ROMs are taller than 210 rows; the features see the top 210 (agents.avatar.play_screen).
+    full = np.zeros((rows, cols), dtype=np.uint8)
+    screen = full[: fa.SCREEN_ROWS]
     budget = config.max_frames
     t0 = time.perf_counter()
     last_report = t0
@@ -325,7 +330,7 @@ def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
         for _ in range(episodes):
             ale.reset_game()
             locator.reset()
-            ale.getScreen(screen)
+            ale.getScreen(full)
             avatar = locator.locate(steps, screen=screen)
             a = agent.begin_episode(screen, avatar)
             ret, t, cut = 0.0, 0, False
@@ -337,7 +342,7 @@ def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
                     agent.end_episode(r)
                     break
                 truncated = ale.game_truncated()
-                ale.getScreen(screen)
+                ale.getScreen(full)
                 avatar = locator.locate(steps + t, screen=screen, last_action=actions[a] if sticky else None)
                 a = agent.step(r, screen, avatar)
                 if truncated or agent.diverged:

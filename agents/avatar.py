@@ -141,6 +141,15 @@ def colour_median(
     return int(row), int(col)
 
 
+def play_screen(ale) -> np.ndarray:
+    """The ALE screen's top 210 rows: the 210 x 160 frame the features are defined on.
+
+    Most ROMs give 210 rows.  Carnival (214), Pooyan (220) and Journey Escape (230) give more, and
+    the rows past 210 are dropped, so that every game has the same feature space (Sec. 4.2.2).
+    """
+    return ale.getScreen()[: SCREEN_SHAPE[0]]
+
+
 def _action_code(action) -> int:
     """The integer code of an ``ale_py.Action`` (which does not convert with ``int``) or an int."""
     return int(getattr(action, "value", action))
@@ -222,7 +231,7 @@ class AvatarLocator:
         """
         self.calls += 1
         if screen is None:
-            screen = self.ale.getScreen()
+            screen = play_screen(self.ale)
         if step_index % self.probe_every == 0:
             return self.probe(screen, last_action)
         if self.position is None or self.colour is None:
@@ -237,7 +246,7 @@ class AvatarLocator:
     def probe(self, screen: np.ndarray | None = None, last_action: int | None = None) -> tuple[int, int] | None:
         """Probe the emulator now, update the tracked colour and position, and return the position."""
         if screen is None:
-            screen = self.ale.getScreen()
+            screen = play_screen(self.ale)
         self.probes += 1
         self.position = None
         self.colour = None
@@ -283,12 +292,12 @@ class AvatarLocator:
                     more = j + 1 < self._acts
                     ale.restoreState(state_a)
                     ale.act(a)
-                    screen_a = ale.getScreen()
+                    screen_a = play_screen(ale)
                     if more:
                         state_a = ale.cloneState(include_rng=True)
                     ale.restoreState(state_b)
                     ale.act(b)
-                    screen_b = ale.getScreen()
+                    screen_b = play_screen(ale)
                     self.probe_frames += 2 * self._frames_per_act
                     region = contingent_region(screen_a, screen_b)
                     n = int(region.sum())

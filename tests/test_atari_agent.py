@@ -84,3 +84,9 @@ def test_rom_names_and_refusals():
     with pytest.raises(ConfigError) as err:
         validate(_atari("Pong", hashing="none"))
     assert err.value.key == "hashing"
+
+
+@pytest.mark.parametrize("game", ["Carnival", "Pooyan", "JourneyEscape"])
+def test_games_with_taller_screens_run_on_their_top_210_rows(game):
+    r = run_trial(_atari(game, hashing="tug_of_war", m=5000, alpha=0.5, max_frames=1000))
+    assert r.outcome == "completed" and r.steps == 200
