@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> None:
     games = args.games.split(",")
     fig, axes = plt.subplots(len(games), FRAMES_PER_GAME, figsize=(2.2 * FRAMES_PER_GAME, 2.9 * len(games)))
     axes = np.atleast_2d(axes)
-    for row, game in zip(axes, games):
+    for row, game in zip(axes, games, strict=True):
         frames, fraction = located_frames(game, args.steps, args.seed)
         print(f"{game:16s} avatar found on {fraction:.0%} of {args.steps} steps")
         for j, ax in enumerate(row):
