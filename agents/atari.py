@@ -38,6 +38,7 @@ import numpy as np
 
 from agents.avatar import AvatarLocator
 from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
+from agents.episodes import play_episodes
 from agents.sarsa import (
     I_ACTION,
     I_ACTIONS,
@@ -156,20 +157,17 @@ def hashed_state(screen, av_row, av_col, ext, cache, method, params, m, pos, out
     if av_row >= 0:
         atr, atc = fa.avatar_tile(av_row, av_col)
         at = atr * fa.GRID_COLS + atc
-        for tr in range(fa.GRID_ROWS):
-            row_off = (tr - atr - fa.ROW_OFFSET_MIN) * fa.OFFSET_COLS - fa.COL_OFFSET_MIN - atc
-            for tc in range(fa.GRID_COLS):
-                t = tr * fa.GRID_COLS + tc
-                if rel_at[t] != at:
-                    base = fa.ABSOLUTE_SIZE + np.int64(row_off + tc) * fa.LOCAL_SIZE
-                    for i in range(counts[t]):
-                        key = base + codes[t, i]
-                        rel_b[t, i] = bucket(method, params, m, key)
-                        rel_s[t, i] = sign(method, params, key)
-                    rel_at[t] = at
+        for t in range(fa.N_TILES):
+            if rel_at[t] != at:
+                base = fa.relative_block(t, atr, atc) * fa.LOCAL_SIZE
                 for i in range(counts[t]):
-                    n = _accumulate(rel_b[t, i], rel_s[t, i], pos, out_b, out_w, n)
-                k += counts[t]
+                    key = base + codes[t, i]
+                    rel_b[t, i] = bucket(method, params, m, key)
+                    rel_s[t, i] = sign(method, params, key)
+                rel_at[t] = at
+            for i in range(counts[t]):
+                n = _accumulate(rel_b[t, i], rel_s[t, i], pos, out_b, out_w, n)
+            k += counts[t]
     for i in range(n):
         pos[out_b[i]] = -1
     return k, n
@@ -295,6 +293,46 @@ class AtariAgent:
         end_episode(self.state, float(reward), self.cur_idx, self.cur_sgn)
 
 
+class _AtariEpisodes:
+    """The ALE as an ``agents.episodes.EpisodeEnv``: screens and located avatars for ``AtariAgent``.
+
+    ``start()`` begins a phase (training, then evaluation): the locator's step counter restarts at 0,
+    so that its sparse probes fall on the same steps in every run of the same config.
+    """
+
+    def __init__(self, ale, actions, locator: AvatarLocator, sticky: bool, env_id: str) -> None:
+        self.ale, self.actions, self.locator, self.sticky = ale, actions, locator, sticky
+        rows, cols = ale.getScreenDims()[0], ale.getScreenDims()[1]
+        if cols != fa.SCREEN_COLS or rows < fa.SCREEN_ROWS:
+            raise RuntimeError(f"{env_id}: a {rows} x {cols} screen; the features need 210 x 160")
+        # Some ROMs are taller than 210 rows; the features see the top 210 (agents.avatar.play_screen).
+        self.full = np.zeros((rows, cols), dtype=np.uint8)
+        self.screen = self.full[: fa.SCREEN_ROWS]
+        self.k = 0
+        self.last = None
+
+    def start(self) -> _AtariEpisodes:
+        self.k = 0
+        return self
+
+    def reset(self) -> tuple:
+        self.ale.reset_game()
+        self.locator.reset()
+        self.ale.getScreen(self.full)
+        return self.screen, self.locator.locate(self.k, screen=self.screen)
+
+    def act(self, action: int) -> tuple[float, bool, bool]:
+        self.last = self.actions[action]
+        reward = float(self.ale.act(self.last))
+        self.k += 1
+        return reward, self.ale.game_over(with_truncation=False), self.ale.game_truncated()
+
+    def observe(self) -> tuple:
+        self.ale.getScreen(self.full)
+        last_action = self.last if self.sticky else None
+        return self.screen, self.locator.locate(self.k, screen=self.screen, last_action=last_action)
+
+
 def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
     """Train on one Atari game for ``episodes`` or until ``max_frames``, then evaluate ``eval_episodes``.
 
@@ -312,69 +350,20 @@ def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
     locator = AvatarLocator(ale, actions)
     sticky = settings["repeat_action_probability"] > 0
     frame_skip = settings["frame_skip"]
-    rows, cols = ale.getScreenDims()[0], ale.getScreenDims()[1]
-    if cols != fa.SCREEN_COLS or rows < fa.SCREEN_ROWS:
-        raise RuntimeError(f"{config.env_id}: a {rows} x {cols} screen; the features need 210 x 160")
-    # Some ROMs are taller than 210 rows; the features see the top 210 (agents.avatar.play_screen).
-    full = np.zeros((rows, cols), dtype=np.uint8)
-    screen = full[: fa.SCREEN_ROWS]
-    budget = config.max_frames
+    game = _AtariEpisodes(ale, actions, locator, sticky, config.env_id)
+    # A frame budget is a step budget: (steps * frame_skip >= max_frames) <=> steps >= ceil(max_frames / frame_skip).
+    budget = -1 if config.max_frames is None else -(-config.max_frames // frame_skip)
     t0 = time.perf_counter()
-    last_report = t0
-
-    def play(episodes: int, frames_budget: int | None, report) -> tuple[list[float], list[int], int]:
-        nonlocal last_report
-        returns: list[float] = []
-        lengths: list[int] = []
-        steps = 0
-        for _ in range(episodes):
-            ale.reset_game()
-            locator.reset()
-            ale.getScreen(full)
-            avatar = locator.locate(steps, screen=screen)
-            a = agent.begin_episode(screen, avatar)
-            ret, t, cut = 0.0, 0, False
-            while True:
-                r = float(ale.act(actions[a]))
-                ret += r
-                t += 1
-                if ale.game_over(with_truncation=False):
-                    agent.end_episode(r)
-                    break
-                truncated = ale.game_truncated()
-                ale.getScreen(full)
-                avatar = locator.locate(steps + t, screen=screen, last_action=actions[a] if sticky else None)
-                a = agent.step(r, screen, avatar)
-                if truncated or agent.diverged:
-                    break
-                if frames_budget is not None and (steps + t) * frame_skip >= frames_budget:
-                    cut = True
-                    break
-            steps += t
-            if agent.diverged or cut:
-                break
-            returns.append(ret)
-            lengths.append(t)
-            if report is not None and time.perf_counter() - last_report > 1.0:
-                report(len(returns), episodes, steps)
-                last_report = time.perf_counter()
-            if frames_budget is not None and steps * frame_skip >= frames_budget:
-                break
-        return returns, lengths, steps
-
-    train_r, train_l, train_steps = play(config.episodes, budget, progress)
-    if progress is not None:
-        progress(len(train_r), config.episodes, train_steps)
-    eval_r, eval_l, eval_steps = [], [], 0
+    train_r, train_l, train_steps = play_episodes(game.start(), agent, config.episodes, budget, progress)
+    eval_r, eval_l, eval_steps = np.zeros(0), np.zeros(0, dtype=np.int64), 0
     if not agent.diverged and config.eval_episodes > 0:
         agent.set_learning(False)
-        eval_r, eval_l, eval_steps = play(config.eval_episodes, None, None)
+        eval_r, eval_l, eval_steps = play_episodes(game.start(), agent, config.eval_episodes)
     seconds = time.perf_counter() - t0
     diverged = agent.diverged
     return TrialResult(
         config=config, outcome="diverged" if diverged else "completed",
-        episode_returns=np.asarray(train_r, dtype=np.float64), episode_lengths=np.asarray(train_l, dtype=np.int64),
-        eval_returns=np.asarray(eval_r, dtype=np.float64), eval_lengths=np.asarray(eval_l, dtype=np.int64),
+        episode_returns=train_r, episode_lengths=train_l, eval_returns=eval_r, eval_lengths=eval_l,
         steps=train_steps + eval_steps, seconds=seconds, path="atari", n_features=fa.FEATURE_SPACE_SIZE,
         diverged_episode=len(train_r) if diverged else None,
         extra={"frames": (train_steps + eval_steps) * frame_skip, "probe_frames": locator.probe_frames},

@@ -36,7 +36,7 @@ frames per agent step, is ``probe_frames / calls``; docs/atari_features.md repor
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numba as nb
@@ -48,6 +48,8 @@ __all__ = [
     "bounding_box",
     "avatar_colour",
     "colour_median",
+    "play_screen",
+    "random_play",
 ]
 
 SCREEN_SHAPE = (210, 160)
@@ -333,3 +335,24 @@ class AvatarLocator:
         h, w = SCREEN_SHAPE
         box = (max(row - dr, 0), min(row + dr + 1, h), max(col - dc, 0), min(col + dc + 1, w))
         return colour_median(screen, self.colour, box, self._distractors)
+
+
+def random_play(
+    ale, locator: AvatarLocator, steps: int, rng: np.random.Generator
+) -> Iterator[tuple[np.ndarray, tuple[int, int] | None]]:
+    """Play ``steps`` uniformly random actions with ``locator`` running, to inspect or test it.
+
+    Yields ``(screen, avatar)`` before each action: the play screen (``play_screen``) and the
+    located avatar or None. A lost game is reset, and so is the locator.
+    """
+    actions = locator.actions
+    k = 0
+    for _ in range(steps):
+        screen = play_screen(ale)
+        yield screen, locator.locate(k, screen)
+        ale.act(actions[rng.integers(len(actions))])
+        k += 1
+        if ale.game_over():
+            ale.reset_game()
+            locator.reset()
+            k = 0

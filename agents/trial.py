@@ -13,7 +13,6 @@ derive from ``config.seed``; the hash function from ``config.resolved_hash_seed`
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 
 import numpy as np
 
@@ -21,6 +20,7 @@ from agents import dynamics
 from agents.atari import check_atari, is_atari, run_atari_trial
 from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
 from agents.envs import EnvSpec, env_spec, make_env, observe, reset
+from agents.episodes import REPORT_SECONDS, Progress, play_episodes
 from agents.loops import ACROBOT, run_episodes
 from agents.sarsa import SarsaAgent
 from features.hashing import Hasher
@@ -28,10 +28,7 @@ from features.tiles import TileCoder
 
 __all__ = ["run_trial", "build", "validate", "Progress"]
 
-Progress = Callable[[int, int, int], None]
-"""progress(episodes_done, episodes_total, steps_done), called between chunks of work."""
-
-_CHUNK_SECONDS = 0.5
+_CHUNK_SECONDS = REPORT_SECONDS
 
 
 def build(config: TrialConfig) -> tuple[EnvSpec, TileCoder, Hasher, str]:
@@ -161,43 +158,23 @@ class _Generic:
         self.spec, self.coder, self.agent, self.config = spec, coder, agent, config
         self.env = make_env(spec, config.max_episode_steps)
         self.next_seed: int | None = env_seed
+        self.obs = None
+
+    # The three EpisodeEnv methods (agents.episodes).
+    def reset(self) -> tuple:
+        obs = reset(self.env, self.spec, self.next_seed)
+        self.next_seed = None
+        return (self.coder.ids(obs),)
+
+    def act(self, action: int) -> tuple[float, bool, bool]:
+        self.obs, reward, terminated, truncated, _ = self.env.step(action)
+        return float(reward), bool(terminated), bool(truncated)
+
+    def observe(self) -> tuple:
+        return (self.coder.ids(observe(self.spec, self.obs)),)
 
     def run(self, episodes: int, budget: int, progress: Progress | None) -> tuple[np.ndarray, np.ndarray, int]:
-        returns, lengths = [], []
-        steps = 0
-        agent, spec, coder, env = self.agent, self.spec, self.coder, self.env
-        last_report = time.perf_counter()
-        for _ in range(episodes):
-            obs = reset(env, spec, self.next_seed)
-            self.next_seed = None
-            action = agent.begin_episode(coder.ids(obs))
-            ret, t, cut = 0.0, 0, False
-            while True:
-                obs, reward, terminated, truncated, _ = env.step(action)
-                ret += float(reward)
-                t += 1
-                if terminated:
-                    agent.end_episode(float(reward))
-                    break
-                action = agent.step(float(reward), coder.ids(observe(spec, obs)))
-                if truncated or agent.diverged:
-                    break
-                if budget >= 0 and steps + t >= budget:
-                    cut = True
-                    break
-            steps += t
-            if agent.diverged or cut:
-                break
-            returns.append(ret)
-            lengths.append(t)
-            if progress is not None and time.perf_counter() - last_report > _CHUNK_SECONDS:
-                progress(len(returns), episodes, steps)
-                last_report = time.perf_counter()
-            if budget >= 0 and steps >= budget:
-                break
-        if progress is not None:
-            progress(len(returns), episodes, steps)
-        return np.asarray(returns, dtype=np.float64), np.asarray(lengths, dtype=np.int64), steps
+        return play_episodes(self, self.agent, episodes, budget, progress)
 
     def close(self) -> None:
         self.env.close()

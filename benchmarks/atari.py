@@ -12,8 +12,10 @@ Per game, under the paper protocol (frame skip 5, no sticky actions, 18 actions)
   of ``hashed_state`` under tug-of-war over standard hashing on the same frames (the same
   buckets, plus xi), divided by the time of a whole tug-of-war agent step.
 
-Timing is wall-clock per phase. The machine is shared, so every phase is run twice, interleaved, and
-the faster run is kept. A table is printed, then one JSON line.
+Time is process CPU time (the emulator runs in this process), so other load on a shared machine
+skews it less than wall time. The bare and agent phases run in ``--rounds`` interleaved pairs; the
+ratio is the median of the pairs' ratios, and the steps/s shown are the medians. A table is
+printed, then one JSON line.
 """
 
 from __future__ import annotations
@@ -38,12 +40,12 @@ def _bare(env_id: str, steps: int) -> float:
     actions = ale.getLegalActionSet()
     rng = np.random.default_rng(0)
     picks = rng.integers(len(actions), size=steps)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for i in range(steps):
         ale.act(actions[picks[i]])
         if ale.game_over():
             ale.reset_game()
-    return steps / (time.perf_counter() - t0)
+    return steps / (time.process_time() - t0)
 
 
 def _agent(env_id: str, steps: int, m: int) -> dict[str, float]:
@@ -58,7 +60,7 @@ def _agent(env_id: str, steps: int, m: int) -> dict[str, float]:
     ale.getScreen(screen)
     a = agent.begin_episode(screen, locator.locate(0, screen=screen))
     locate_s = 0.0
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for i in range(1, steps + 1):
         r = ale.act(actions[a])
         if ale.game_over():
@@ -69,14 +71,14 @@ def _agent(env_id: str, steps: int, m: int) -> dict[str, float]:
             a = agent.begin_episode(screen, locator.locate(0, screen=screen))
             continue
         ale.getScreen(screen)
-        tl = time.perf_counter()
+        tl = time.process_time()
         avatar = locator.locate(i, screen=screen)
-        locate_s += time.perf_counter() - tl
+        locate_s += time.process_time() - tl
         a = agent.step(r, screen, avatar)
         if len(frames) < 300:
             frames.append(screen.copy())
             avatars.append(avatar)
-    total = time.perf_counter() - t0
+    total = time.process_time() - t0
     return {"steps_per_second": steps / total, "locate_share": locate_s / total, "frames": frames,
             "avatars": avatars, "probe_frames_per_step": locator.probe_frames / steps,
             "step_us": 1e6 * total / steps}
@@ -89,17 +91,17 @@ def _hash_costs(frames, avatars, m: int) -> dict[str, float]:
         hasher = Hasher(method, m, 0)
         agent = AtariAgent(18, hasher, seed=0, layout="per_action", alpha=0.5, gamma=0.999, lambda_=0.0,
                            epsilon=0.05)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for screen, avatar in zip(frames, avatars, strict=True):
             row, col = avatar if avatar is not None else (-1, -1)
             hashed_state(screen, row, col, agent.ext, agent.cache, hasher.code, hasher.params, hasher.m, agent.pos,
                          agent.feat_b, agent.feat_w)
-        out[method] = 1e6 * (time.perf_counter() - t0) / len(frames)
+        out[method] = 1e6 * (time.process_time() - t0) / len(frames)
     ext = fa.IncrementalExtractor()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for screen in frames:
         ext.update(screen)
-    out["update_tiles"] = 1e6 * (time.perf_counter() - t0) / len(frames)
+    out["update_tiles"] = 1e6 * (time.process_time() - t0) / len(frames)
     return out
 
 
@@ -108,21 +110,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--games", default="seaquest,breakout,space_invaders")
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--m", type=int, default=5000)
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved bare/agent pairs per game")
     args = parser.parse_args(argv)
     _agent("ALE/Pong-v5", 20, args.m)  # load the compiled code before timing
     rows = {}
     for game in args.games.split(","):
         env_id = f"ALE/{ROMS.get(game, game)}-v5"
-        bare = max(_bare(env_id, args.steps) for _ in range(2))
-        runs = [_agent(env_id, args.steps, args.m) for _ in range(2)]
-        agent = max(runs, key=lambda r: r["steps_per_second"])
+        bares, runs = [], []
+        for _ in range(args.rounds):
+            bares.append(_bare(env_id, args.steps))
+            runs.append(_agent(env_id, args.steps, args.m))
+        ratio = float(np.median([r["steps_per_second"] / b for r, b in zip(runs, bares, strict=True)]))
+        bare = float(np.median(bares))
+        agent = sorted(runs, key=lambda r: r["steps_per_second"])[len(runs) // 2]
         costs = [_hash_costs(agent["frames"], agent["avatars"], args.m) for _ in range(2)]
         cost = {k: min(c[k] for c in costs) for k in costs[0]}
         sign_us = max(cost["tug_of_war"] - cost["standard"], 0.0)
         rows[game] = {
             "bare_steps_per_second": bare,
             "agent_steps_per_second": agent["steps_per_second"],
-            "ratio": agent["steps_per_second"] / bare,
+            "ratio": ratio,
             "extractor_us_per_frame": cost["update_tiles"],
             "hashed_state_us": cost["tug_of_war"],
             "locate_share": agent["locate_share"],

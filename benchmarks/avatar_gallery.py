@@ -16,7 +16,7 @@ import argparse
 import numpy as np
 
 from agents.atari import ale_for_rom
-from agents.avatar import AvatarLocator, play_screen
+from agents.avatar import AvatarLocator, random_play
 
 DEFAULT_GAMES = ("alien", "centipede", "demon_attack", "gopher", "kangaroo", "road_runner")
 FRAMES_PER_GAME = 3
@@ -25,22 +25,13 @@ FRAMES_PER_GAME = 3
 def located_frames(game: str, steps: int, seed: int) -> tuple[list[tuple[np.ndarray, tuple[int, int]]], float]:
     """Play ``steps`` random agent steps; return (RGB frame, avatar) pairs and the found fraction."""
     ale = ale_for_rom(game, "paper", seed)
-    actions = ale.getLegalActionSet()
-    loc = AvatarLocator(ale, actions)
-    rng = np.random.default_rng(seed)
+    loc = AvatarLocator(ale, ale.getLegalActionSet())
     found: list[tuple[np.ndarray, tuple[int, int]]] = []
-    k = n_found = 0
-    for _ in range(steps):
-        pos = loc.locate(k, play_screen(ale))
+    n_found = 0
+    for screen, pos in random_play(ale, loc, steps, np.random.default_rng(seed)):
         if pos is not None:
             n_found += 1
-            found.append((ale.getScreenRGB()[: play_screen(ale).shape[0]], pos))
-        ale.act(actions[rng.integers(len(actions))])
-        k += 1
-        if ale.game_over():
-            ale.reset_game()
-            loc.reset()
-            k = 0
+            found.append((ale.getScreenRGB()[: screen.shape[0]], pos))
     picks = np.linspace(len(found) // 4, len(found) - 1, FRAMES_PER_GAME).astype(int) if found else []
     return [found[i] for i in picks], n_found / steps
 

@@ -78,6 +78,7 @@ __all__ = [
     "CONTAINED",
     "ANCHORED",
     "avatar_tile",
+    "relative_block",
     "tile_codes",
     "update_tiles",
     "emit_ids",
@@ -254,6 +255,15 @@ def _mixed_codes(s32, tile_row, tile_col, out, scratch):
     return n
 
 
+@nb.njit(cache=True, inline="always")
+def relative_block(t, avatar_tile_row, avatar_tile_col):
+    """Where tile t's relative features start, in id units of LOCAL_SIZE: ABSOLUTE_SIZE / LOCAL_SIZE
+    plus the index of the offset (tile row - avatar row, tile col - avatar col) in [-42, 41] x [-40, 39]."""
+    dr = t // GRID_COLS - avatar_tile_row - ROW_OFFSET_MIN
+    dc = t % GRID_COLS - avatar_tile_col - COL_OFFSET_MIN
+    return np.int64(N_TILES + dr * OFFSET_COLS + dc)
+
+
 @nb.njit(cache=True)
 def tile_codes(screen, tile_row, tile_col, out, scratch):
     """Sorted unique local codes ``colour * 530 + slot`` of one tile; returns their count.
@@ -324,14 +334,11 @@ def emit_ids(codes, counts, avatar_row, avatar_col, out):
     if avatar_row < 0:
         return n
     atr, atc = avatar_tile(avatar_row, avatar_col)
-    for tr in range(GRID_ROWS):
-        row_off = (tr - atr - ROW_OFFSET_MIN) * OFFSET_COLS - COL_OFFSET_MIN - atc
-        for tc in range(GRID_COLS):
-            t = tr * GRID_COLS + tc
-            base = ABSOLUTE_SIZE + np.int64(row_off + tc) * LOCAL_SIZE
-            for i in range(counts[t]):
-                out[n] = base + codes[t, i]
-                n += 1
+    for t in range(N_TILES):
+        base = relative_block(t, atr, atc) * LOCAL_SIZE
+        for i in range(counts[t]):
+            out[n] = base + codes[t, i]
+            n += 1
     return n
 
 
@@ -354,6 +361,8 @@ def extract_into(screen, avatar_row, avatar_col, out):
         for tc in range(GRID_COLS):
             t = tr * GRID_COLS + tc
             tile_start[t] = n
+            # This dispatch is written out here, in update_tiles and in tile_codes on purpose: as a
+            # helper, even with inline="always", it doubled the cost of a frame (measured on Alien).
             c = _uniform_colour(s32, tr, tc)
             if c >= 0:
                 m = _uniform_codes(c, buf)
@@ -367,15 +376,12 @@ def extract_into(screen, avatar_row, avatar_col, out):
     if avatar_row < 0:
         return n
     atr, atc = avatar_tile(avatar_row, avatar_col)
-    for tr in range(GRID_ROWS):
-        row_off = (tr - atr - ROW_OFFSET_MIN) * OFFSET_COLS - COL_OFFSET_MIN - atc
-        for tc in range(GRID_COLS):
-            t = tr * GRID_COLS + tc
-            # The relative id is the absolute id moved from tile block t to offset block row_off + tc.
-            shift = ABSOLUTE_SIZE + (np.int64(row_off + tc) - t) * LOCAL_SIZE
-            for i in range(tile_start[t], tile_start[t + 1]):
-                out[n] = out[i] + shift
-                n += 1
+    for t in range(N_TILES):
+        # The relative id is the absolute id moved from tile block t to its offset block.
+        shift = (relative_block(t, atr, atc) - t) * LOCAL_SIZE
+        for i in range(tile_start[t], tile_start[t + 1]):
+            out[n] = out[i] + shift
+            n += 1
     return n
 
 

@@ -1,7 +1,8 @@
 """The ``sweep`` command: one sub-command per module in ``COMMANDS``.
 
 Each command module exposes ``add_parser(subparsers)``, which registers its sub-parser and sets
-``func`` (taking the parsed namespace, returning an exit code).  Usage errors exit with code 2.
+``func`` (taking the parsed namespace, returning an exit code).  Usage errors exit with code 2:
+argparse's own, and any ``UsageError`` a command raises before it starts work.
 """
 
 from __future__ import annotations
@@ -11,6 +12,30 @@ import importlib
 import sys
 
 COMMANDS = ("sweep.trial_cmd", "sweep.run_cmd", "sweep.report_cmd", "sweep.bias_cmd")
+
+
+class UsageError(Exception):
+    """Bad input, found before any work started: printed as ``sweep COMMAND: message``, exit code 2."""
+
+
+def load_spec_or_fail(path: str):
+    """``sweep.spec.load_spec(path)``, with a SpecError turned into a UsageError naming file and key."""
+    from sweep.spec import SpecError, load_spec
+
+    try:
+        return load_spec(path)
+    except SpecError as err:
+        raise UsageError(f"{path}: {err.key}: {err.reason}") from None
+
+
+def tracking_uri_or_fail(given: str | None) -> str:
+    """``sweep.tracking.resolve_tracking_uri(given)``, with its TrackingError turned into a UsageError."""
+    from sweep.tracking import TrackingError, resolve_tracking_uri
+
+    try:
+        return resolve_tracking_uri(given)
+    except TrackingError as err:
+        raise UsageError(f"--tracking-uri: {err}") from None
 
 
 class Parser(argparse.ArgumentParser):
@@ -33,7 +58,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except UsageError as err:
+        print(f"sweep {args.command}: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

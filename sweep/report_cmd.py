@@ -10,6 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from sweep.cli import load_spec_or_fail, tracking_uri_or_fail
+
 __all__ = ["add_parser", "main"]
 
 
@@ -40,26 +42,16 @@ def add_parser(subparsers) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from sweep.spec import SpecError, load_spec
-
     name = args.sweep
     if Path(name).is_file() or name.endswith((".yaml", ".yml")):
-        try:
-            name = load_spec(args.sweep).name
-        except SpecError as err:
-            print(f"sweep report: {args.sweep}: {err.key}: {err.reason}", file=sys.stderr)
-            return 2
+        name = load_spec_or_fail(args.sweep).name
 
     import pandas as pd
 
     from sweep.report import make_report
-    from sweep.tracking import TrackingError, resolve_tracking_uri, slug, sqlite_path
+    from sweep.tracking import TrackingError, slug, sqlite_path
 
-    try:
-        uri = resolve_tracking_uri(args.tracking_uri)
-    except TrackingError as err:
-        print(f"sweep report: --tracking-uri: {err}", file=sys.stderr)
-        return 2
+    uri = tracking_uri_or_fail(args.tracking_uri)
     db = sqlite_path(uri)
     if db is not None and not db.exists():
         print(f"sweep report: no MLflow database at {db} (give --tracking-uri)", file=sys.stderr)

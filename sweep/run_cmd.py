@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from sweep.cli import load_spec_or_fail, tracking_uri_or_fail
+
 __all__ = ["add_parser", "main"]
 
 
@@ -52,13 +54,7 @@ def add_parser(subparsers) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from sweep.spec import SpecError, load_spec
-
-    try:
-        spec = load_spec(args.file)
-    except SpecError as err:
-        print(f"sweep run: {args.file}: {err.key}: {err.reason}", file=sys.stderr)
-        return 2
+    spec = load_spec_or_fail(args.file)
     if args.dry_run:
         for t in spec.trials:
             print(f"{t.key}  seed={t.config.seed}  hash_seed={t.config.resolved_hash_seed}")
@@ -66,13 +62,9 @@ def main(args: argparse.Namespace) -> int:
         return 0
 
     from sweep.driver import ConflictError, Driver, install_sigterm_handler
-    from sweep.tracking import TrackingError, resolve_tracking_uri
+    from sweep.tracking import TrackingError
 
-    try:
-        uri = resolve_tracking_uri(args.tracking_uri)
-    except TrackingError as err:
-        print(f"sweep run: --tracking-uri: {err}", file=sys.stderr)
-        return 2
+    uri = tracking_uri_or_fail(args.tracking_uri)
     install_sigterm_handler()
     try:
         stats = Driver(spec, uri, address=args.address, max_concurrent=args.max_concurrent).run()

@@ -105,6 +105,10 @@ class TrackingError(RuntimeError):
 # ---------------------------------------------------------------------------------- store URIs
 
 
+# The store schemes MLflow 3 accepts (a database dialect may carry a driver: postgresql+psycopg2).
+TRACKING_SCHEMES = frozenset({"sqlite", "file", "http", "https", "postgresql", "mysql", "mssql", "databricks"})
+
+
 def resolve_tracking_uri(uri: str | None = None) -> str:
     """``uri``, else ``MLFLOW_TRACKING_URI``, else ``sqlite:///mlflow.db``; SQLite paths made absolute.
 
@@ -117,6 +121,12 @@ def resolve_tracking_uri(uri: str | None = None) -> str:
             uri = "sqlite:///" + str(Path(path).resolve())
     elif "://" not in uri:
         raise TrackingError(f"tracking URI {uri!r} is not a URI: use sqlite:///PATH or http://HOST:PORT")
+    scheme = uri.split("://", 1)[0].split("+", 1)[0].lower()
+    if scheme not in TRACKING_SCHEMES:
+        raise TrackingError(
+            f"tracking URI {uri!r}: MLflow has no store for scheme {scheme!r}; use sqlite:///PATH, "
+            "http://HOST:PORT, or one of " + ", ".join(sorted(TRACKING_SCHEMES))
+        )
     return uri
 
 

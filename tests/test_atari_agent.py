@@ -90,3 +90,12 @@ def test_rom_names_and_refusals():
 def test_games_with_taller_screens_run_on_their_top_210_rows(game):
     r = run_trial(_atari(game, hashing="tug_of_war", m=5000, alpha=0.5, max_frames=1000))
     assert r.outcome == "completed" and r.steps == 200
+
+
+def test_frame_budget_counts_agent_steps_and_drops_the_cut_episode():
+    """max_frames = 2,501 is 501 agent steps of 5 frames (the step that crosses it completes); a Pong
+    episode is far longer, so the one cut episode is not recorded."""
+    r = run_trial(_atari("Pong", hashing="tug_of_war", m=1000, alpha=0.5, max_frames=2501))
+    assert r.steps == 501 and r.extra["frames"] == 2505
+    assert r.episode_returns.size == 0
+    assert r.extra["probe_frames"] > 0

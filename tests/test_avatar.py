@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.avatar import AvatarLocator, bounding_box, colour_median, contingent_region
+from agents.avatar import AvatarLocator, bounding_box, colour_median, contingent_region, random_play
 
 NOOP, FIRE, UP, RIGHT, LEFT, DOWN = range(6)
 
@@ -112,23 +112,14 @@ def test_avatar_is_the_players_sprite(game, colour, rows, cols):
     ale = make_ale(game)
     actions = ale.getLegalActionSet()
     loc = AvatarLocator(ale, actions, probe_every=8)
-    rng = np.random.default_rng(1)
-    errors, visible, found, k = [], 0, 0, 0
-    for _ in range(160):
-        screen = ale.getScreen()
-        pos = loc.locate(k, screen)
+    errors, visible, found = [], 0, 0
+    for screen, pos in random_play(ale, loc, 160, np.random.default_rng(1)):
         truth = sprite_position(screen, colour, rows, cols)
         if truth is not None:
             visible += 1
             if pos is not None:
                 found += 1
                 errors.append((abs(pos[0] - truth[0]), abs(pos[1] - truth[1])))
-        ale.act(actions[rng.integers(len(actions))])
-        k += 1
-        if ale.game_over():
-            ale.reset_game()
-            loc.reset()
-            k = 0
     errors = np.array(errors)
     # Found on most steps where the sprite shows (it is not controllable during respawns).
     assert visible >= 80 and found >= 0.75 * visible

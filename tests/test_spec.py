@@ -172,6 +172,22 @@ def test_cli_refuses_a_bad_file_before_starting_anything(tmp_path, monkeypatch, 
     assert not (tmp_path / "mlruns").exists()
 
 
+@pytest.mark.parametrize("command", ["run", "report"])
+@pytest.mark.parametrize("uri", ["ftp://host/store", "mlflow.db"])
+def test_cli_refuses_a_tracking_uri_mlflow_cannot_open(tmp_path, monkeypatch, capsys, command, uri):
+    """A store MLflow has no backend for is a usage error (exit 2, naming --tracking-uri), not a traceback."""
+    from sweep.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    f = tmp_path / "ok.yaml"
+    f.write_text(MINIMAL)
+    code = main([command, str(f), "--tracking-uri", uri])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith(f"sweep {command}: --tracking-uri: ") and repr(uri) in err
+    assert list(tmp_path.iterdir()) == [f]
+
+
 def test_cli_dry_run_lists_the_trials(tmp_path, capsys):
     from sweep.cli import main
 

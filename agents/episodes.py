@@ -1,0 +1,86 @@
+"""The episode loop shared by every Python-driven path (gymnasium envs, Atari through the ALE).
+
+An environment is wrapped in a small adapter with three methods, so that one loop can run the
+Dopamine-style agent interface (``begin_episode`` / ``step`` / ``end_episode``) of both
+``agents.sarsa.SarsaAgent`` and ``agents.atari.AtariAgent``:
+
+* ``reset() -> tuple``: start an episode; the agent's ``begin_episode`` arguments;
+* ``act(action) -> (reward, terminal, truncated)``: one agent step;
+* ``observe() -> tuple``: the agent's ``step`` arguments after the reward (the next state).
+
+The bookkeeping lives here once: an episode cut short by the step budget or by divergence is not
+recorded, the budget stops the run between episodes, and progress is reported at most every
+``REPORT_SECONDS``.  (The compiled classic-control path, ``agents.loops.run_episodes``, keeps the
+same rules inside numba.)
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+
+__all__ = ["EpisodeEnv", "Progress", "REPORT_SECONDS", "play_episodes"]
+
+Progress = Callable[[int, int, int], None]
+"""progress(episodes_done, episodes_planned, agent_steps_so_far)."""
+
+REPORT_SECONDS = 0.5
+"""Least wall time between two progress reports (each is one call into the driver's callback)."""
+
+
+class EpisodeEnv(Protocol):
+    def reset(self) -> tuple: ...
+
+    def act(self, action: int) -> tuple[float, bool, bool]: ...
+
+    def observe(self) -> tuple: ...
+
+
+def _play_one(env: EpisodeEnv, agent: Any, steps: int, budget: int) -> tuple[float, int, bool]:
+    """One episode; returns (return, agent steps, cut by the budget)."""
+    action = agent.begin_episode(*env.reset())
+    ret, t = 0.0, 0
+    while True:
+        reward, terminal, truncated = env.act(action)
+        ret += reward
+        t += 1
+        if terminal:
+            agent.end_episode(reward)
+            return ret, t, False
+        action = agent.step(reward, *env.observe())
+        if truncated or agent.diverged:
+            return ret, t, False
+        if 0 <= budget <= steps + t:
+            return ret, t, True
+
+
+def play_episodes(
+    env: EpisodeEnv, agent: Any, episodes: int, budget: int = -1, progress: Progress | None = None
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Run up to ``episodes`` episodes of ``agent`` on ``env``; returns (returns, lengths, agent steps).
+
+    :param budget: the most agent steps in all (-1 for none). The episode it cuts is not recorded.
+    :param progress: called now and then, and once at the end.
+    """
+    returns: list[float] = []
+    lengths: list[int] = []
+    steps = 0
+    last_report = time.perf_counter()
+    for _ in range(episodes):
+        ret, t, cut = _play_one(env, agent, steps, budget)
+        steps += t
+        if cut or agent.diverged:
+            break
+        returns.append(ret)
+        lengths.append(t)
+        if progress is not None and time.perf_counter() - last_report > REPORT_SECONDS:
+            progress(len(returns), episodes, steps)
+            last_report = time.perf_counter()
+        if 0 <= budget <= steps:
+            break
+    if progress is not None:
+        progress(len(returns), episodes, steps)
+    return np.asarray(returns, dtype=np.float64), np.asarray(lengths, dtype=np.int64), steps
