@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
 
 COMMANDS = ("sweep.trial_cmd", "sweep.run_cmd", "sweep.report_cmd", "sweep.bias_cmd")
@@ -63,6 +65,11 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"sweep {args.command}: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader went away (``sweep run FILE --dry-run | head``): stop quietly, as Unix tools do.
+        # stdout is pointed at /dev/null so that the interpreter's final flush cannot fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
 
 
 if __name__ == "__main__":

@@ -172,6 +172,25 @@ def test_cli_refuses_a_bad_file_before_starting_anything(tmp_path, monkeypatch, 
     assert not (tmp_path / "mlruns").exists()
 
 
+def test_dry_run_into_a_closed_pipe_stops_quietly(tmp_path):
+    """``sweep run FILE --dry-run | head -1``: no traceback, and the SIGPIPE exit status 141."""
+    import subprocess
+    import sys
+
+    f = tmp_path / "big.yaml"
+    f.write_text(_mutate(trials=2000))  # 8,000 lines, far more than a pipe buffer holds
+    p = subprocess.Popen(
+        [sys.executable, "-m", "sweep.cli", "run", str(f), "--dry-run"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert p.stdout.readline().startswith(b"env_id=MountainCar-v0")
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 141
+    assert "Traceback" not in err and "BrokenPipe" not in err
+
+
 @pytest.mark.parametrize("command", ["run", "report"])
 @pytest.mark.parametrize("uri", ["ftp://host/store", "mlflow.db"])
 def test_cli_refuses_a_tracking_uri_mlflow_cannot_open(tmp_path, monkeypatch, capsys, command, uri):
