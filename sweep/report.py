@@ -491,7 +491,8 @@ def plot_performance(performance: pd.DataFrame, path: Path, name: str) -> Path:
         ax.set_title(env_id)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"{name}: best never-diverged α per (hashing, m), 95% CI bands", fontsize=10)
+    # Two lines, so that long sweep names fit over a single panel.
+    fig.suptitle(f"{name}\nbest never-diverged α per (hashing, m), 95% CI bands", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
