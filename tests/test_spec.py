@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import textwrap
 from pathlib import Path
 
@@ -356,3 +357,20 @@ def test_atari_presets_follow_the_paper_and_fit_their_budgets():
     # The documented cost model: ~1.5 s start-up per trial plus max_frames / 5 frames per step at
     # 1,200 agent steps/s on each of the 2 cores, within 45 minutes (the target is 1 hour).
     assert len(quick.trials) * (1.5 + c.max_frames / 5 / 1200) / 2 < 45 * 60
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "sweeps").glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_preset_validates(path):
+    spec = load_spec(path)
+    assert spec.name == path.stem and len(spec.trials) > 0
+
+
+def test_the_epsilon_probe_pairs_with_the_shared_table_probe():
+    """Its header says: the same trial keys, seeds and hash seeds, and only epsilon changed."""
+    base = load_spec(REPO / "sweeps" / "mountain_car_shared_quick.yaml")
+    probe = load_spec(REPO / "sweeps" / "mountain_car_shared_eps_quick.yaml")
+    assert [t.key for t in base.trials] == [t.key for t in probe.trials]
+    for a, b in zip(base.trials, probe.trials, strict=True):
+        assert (a.config.seed, a.config.resolved_hash_seed) == (b.config.seed, b.config.resolved_hash_seed)
+        assert (a.config.epsilon, b.config.epsilon) == (0.0, 0.05)
+        assert a.config == dataclasses.replace(b.config, epsilon=0.0)
