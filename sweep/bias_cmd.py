@@ -137,6 +137,14 @@ def plot(frame, path: Path, title: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     _validate(args)
+    if args.address:
+        from sweep.driver import check_ray_address
+
+        try:
+            check_ray_address(args.address)
+        except ConnectionError as err:
+            print(f"sweep bias: --address: cannot join the Ray cluster: {err}", file=sys.stderr)
+            return 1
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

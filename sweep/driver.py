@@ -206,6 +206,27 @@ class SweepStats:
         return 0 if self.finished == self.total else 1
 
 
+def check_ray_address(address: str | None, timeout: float = 5.0) -> None:
+    """Raise ConnectionError at once if nothing listens at a ``HOST:PORT`` Ray address.
+
+    Ray itself retries an unreachable address for minutes before it gives up.  ``auto`` and other
+    forms are left to Ray.
+    """
+    if not address:
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except OSError as err:
+        reason = err.strerror or type(err).__name__
+        raise ConnectionError(
+            f"nothing answers at {host}:{port} ({reason}); is the head node up (ray start --head)?"
+        ) from None
+
+
 class Driver:
     """Runs one sweep: ``Driver(spec, uri).run()``.
 
@@ -237,6 +258,9 @@ class Driver:
         self.out = out if out is not None else sys.stderr
         self.summary_out = summary_out if summary_out is not None else sys.stdout
         self.on_tick = on_tick
+        if not ray.is_initialized():
+            # Before the store is touched: a bad address leaves no runs behind.
+            check_ray_address(address or os.environ.get("RAY_ADDRESS"))
         self.tracking = Tracking(tracking_uri)
         self.slots: list[_Slot] = []
         self.stats = SweepStats(spec.name, len(spec.trials))

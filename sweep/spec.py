@@ -198,6 +198,10 @@ def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = Fal
     seen: set[Any] = set()
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
+        if isinstance(key, (dict, list)):  # e.g. `env: {{id: X}}`: YAML reads the inner mapping as a key
+            line = key_node.start_mark.line + 1
+            kind = "a mapping" if isinstance(key, dict) else "a list"
+            raise SpecError(f"line {line}", f"{kind} is used as a key; a key must be a plain name (doubled braces?)")
         if key in seen:
             line = key_node.start_mark.line + 1
             raise SpecError(str(key), f"duplicate key (line {line})")

@@ -112,6 +112,7 @@ def _mutate(**changes) -> str:
     ("text", "key", "reason"),
     [
         (MINIMAL + "bogus: 1\n", "bogus", "unknown key"),
+        (_mutate(env="{{id: MountainCar-v0}}"), "line 13", "a mapping is used as a key"),
         (MINIMAL + "lambda_: 0.9\n", "lambda_", "did you mean lambda"),
         (_mutate(m="abc"), "m", "must be an integer"),
         (_mutate(m="[50, 0]"), "m[1]", "must be >= 1"),

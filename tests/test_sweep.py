@@ -345,6 +345,26 @@ def test_multi_node_cluster_survives_losing_a_node(tracking_uri):
         cluster.shutdown()
 
 
+def test_unreachable_address_fails_fast_and_writes_nothing(tmp_path):
+    """A HOST:PORT nobody listens on: exit 1 naming it, instead of Ray's minutes of retries; no store."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # free once closed: nothing listens there
+    sweep_file = tmp_path / "small.yaml"
+    sweep_file.write_text(SMALL.format(name="unreachable", trials=1))
+    db = tmp_path / "store.db"
+    p = subprocess.run(
+        [sys.executable, "-m", "sweep.cli", "run", str(sweep_file), "--address", f"127.0.0.1:{port}",
+         "--tracking-uri", f"sqlite:///{db}"],
+        capture_output=True, text=True, cwd=tmp_path, timeout=120,
+    )
+    assert p.returncode == 1
+    assert f"nothing answers at 127.0.0.1:{port}" in p.stderr and "Traceback" not in p.stderr
+    assert not db.exists()
+
+
 def test_cluster_yaml_is_a_ray_cluster_config_with_placeholders_and_no_secrets():
     import yaml
     from ray.autoscaler._private.commands import _bootstrap_config
