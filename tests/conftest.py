@@ -22,6 +22,28 @@ def _mlflow_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.fixture(scope="session")
+def make_sweep_store(tmp_path_factory: pytest.TempPathFactory, _mlflow_template: Path) -> Callable:
+    """``make(label, sweep_text)``: a new store holding the sweep's experiment and parent run.
+
+    Returns ``(uri, tracking, spec, experiment_id, parent_run_id)``, for tests that plant trial runs.
+    """
+    from sweep.spec import parse_spec
+    from sweep.tracking import Tracking
+
+    def make(label: str, sweep_text: str):
+        db = tmp_path_factory.mktemp(label) / "mlflow.db"
+        shutil.copy(_mlflow_template, db)
+        uri = f"sqlite:///{db}"
+        spec = parse_spec(sweep_text)
+        tracking = Tracking(uri)
+        tracking.prepare()
+        exp = tracking.experiment_id(spec.name)
+        return uri, tracking, spec, exp, tracking.parent_run(exp, spec)
+
+    return make
+
+
 @pytest.fixture
 def tracking_uri(tmp_path: Path, _mlflow_template: Path) -> str:
     """A fresh SQLite MLflow store in the test's temporary directory."""

@@ -8,7 +8,6 @@ runs with their tags, params, metrics and artifacts), from a sweep file with ``f
 from __future__ import annotations
 
 import math
-import shutil
 
 import numpy as np
 import pandas as pd
@@ -92,16 +91,9 @@ def _result(config, score: float, diverged: bool) -> TrialResult:
 
 
 @pytest.fixture(scope="module")
-def store(tmp_path_factory, _mlflow_template):
-    db = tmp_path_factory.mktemp("atari-report-store") / "mlflow.db"
-    shutil.copy(_mlflow_template, db)
-    uri = f"sqlite:///{db}"
-    spec = parse_spec(SWEEP)
+def store(make_sweep_store):
+    uri, tr, spec, exp, parent = make_sweep_store("atari-report-store", SWEEP)
     assert spec.feature_kind == "atari" and spec.trials[0].config.eval_episodes == 0
-    tr = Tracking(uri)
-    tr.prepare()
-    exp = tr.experiment_id(spec.name)
-    parent = tr.parent_run(exp, spec)
     for t in spec.trials:
         c = t.config
         cell = (game_name(c.env_id), c.hashing, c.m)

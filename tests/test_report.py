@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import shutil
 
 import numpy as np
 import pandas as pd
@@ -13,7 +12,6 @@ from scipy import stats
 from agents.config import TrialResult
 from sweep.cli import main
 from sweep.report import best_alpha, make_report, mean_ci, welch
-from sweep.spec import parse_spec
 from sweep.tracking import TAG_KEY, Tracking
 
 SWEEP = """\
@@ -53,16 +51,9 @@ def _result(trial, rng, diverged: bool) -> TrialResult:
 
 
 @pytest.fixture(scope="module")
-def store(tmp_path_factory, _mlflow_template):
+def store(make_sweep_store):
     """The sweep's runs: standard hashing at alpha 0.5 diverges once per m; one trial only FAILED."""
-    db = tmp_path_factory.mktemp("report-store") / "mlflow.db"
-    shutil.copy(_mlflow_template, db)
-    tracking_uri = f"sqlite:///{db}"
-    spec = parse_spec(SWEEP)
-    tr = Tracking(tracking_uri)
-    tr.prepare()
-    exp = tr.experiment_id(spec.name)
-    parent = tr.parent_run(exp, spec)
+    tracking_uri, tr, spec, exp, parent = make_sweep_store("report-store", SWEEP)
     rng = np.random.default_rng(0)
     results = {}
     failed_key = spec.trials[-1].key
@@ -228,16 +219,9 @@ def _eval_steps(trial, rng) -> int:
 
 
 @pytest.fixture(scope="module")
-def fig2_store(tmp_path_factory, _mlflow_template):
+def fig2_store(make_sweep_store):
     """A Mountain Car + Acrobot sweep whose evaluation lengths are planted; returns the planted values."""
-    db = tmp_path_factory.mktemp("fig2-store") / "mlflow.db"
-    shutil.copy(_mlflow_template, db)
-    uri = f"sqlite:///{db}"
-    spec = parse_spec(FIG2_SWEEP)
-    tr = Tracking(uri)
-    tr.prepare()
-    exp = tr.experiment_id(spec.name)
-    parent = tr.parent_run(exp, spec)
+    uri, tr, spec, exp, parent = make_sweep_store("fig2-store", FIG2_SWEEP)
     rng = np.random.default_rng(4)
     planted = {}  # (env, hashing, m, alpha) -> [(trial index, eval steps or None, diverged)]
     for t in spec.trials:
