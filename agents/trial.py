@@ -20,7 +20,7 @@ from agents import dynamics
 from agents.atari import check_atari, is_atari, run_atari_trial
 from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
 from agents.envs import EnvSpec, env_spec, make_env, observe, reset
-from agents.episodes import REPORT_SECONDS, Progress, play_episodes
+from agents.episodes import Progress, play_episodes
 from agents.loops import ACROBOT, run_episodes
 from agents.sarsa import SarsaAgent
 from features.hashing import Hasher
@@ -28,7 +28,7 @@ from features.tiles import TileCoder
 
 __all__ = ["run_trial", "build", "validate", "Progress"]
 
-_CHUNK_SECONDS = REPORT_SECONDS
+_CHUNK_SECONDS = 0.5  # how long one compiled chunk of episodes should take (and so how often progress comes)
 
 
 def build(config: TrialConfig) -> tuple[EnvSpec, TileCoder, Hasher, str]:

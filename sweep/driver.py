@@ -258,9 +258,10 @@ class Driver:
         self.out = out if out is not None else sys.stderr
         self.summary_out = summary_out if summary_out is not None else sys.stdout
         self.on_tick = on_tick
+        self._ray_address = address or os.environ.get("RAY_ADDRESS") or None
         if not ray.is_initialized():
             # Before the store is touched: a bad address leaves no runs behind.
-            check_ray_address(address or os.environ.get("RAY_ADDRESS"))
+            check_ray_address(self._ray_address)
         self.tracking = Tracking(tracking_uri)
         self.slots: list[_Slot] = []
         self.stats = SweepStats(spec.name, len(spec.trials))
@@ -381,9 +382,8 @@ class Driver:
 
     def _connect(self) -> None:
         if not ray.is_initialized():
-            address = self.address or os.environ.get("RAY_ADDRESS") or None
-            if address:
-                ray.init(address=address)
+            if self._ray_address:
+                ray.init(address=self._ray_address)
             else:
                 # The embedded default: a private local Ray with no dashboard.
                 ray.init(include_dashboard=False)
