@@ -31,14 +31,12 @@ at k = 10,000, all below tug-of-war's 0.5.
 
 from __future__ import annotations
 
-import time
-
 import numba as nb
 import numpy as np
 
 from agents.avatar import AvatarLocator
 from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
-from agents.episodes import play_episodes
+from agents.episodes import play_episodes, train_then_evaluate
 from agents.sarsa import (
     I_ACTION,
     I_ACTIONS,
@@ -353,18 +351,9 @@ def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
     game = _AtariEpisodes(ale, actions, locator, sticky, config.env_id)
     # A frame budget is a step budget: (steps * frame_skip >= max_frames) <=> steps >= ceil(max_frames / frame_skip).
     budget = -1 if config.max_frames is None else -(-config.max_frames // frame_skip)
-    t0 = time.perf_counter()
-    train_r, train_l, train_steps = play_episodes(game.start(), agent, config.episodes, budget, progress)
-    eval_r, eval_l, eval_steps = np.zeros(0), np.zeros(0, dtype=np.int64), 0
-    if not agent.diverged and config.eval_episodes > 0:
-        agent.set_learning(False)
-        eval_r, eval_l, eval_steps = play_episodes(game.start(), agent, config.eval_episodes)
-    seconds = time.perf_counter() - t0
-    diverged = agent.diverged
-    return TrialResult(
-        config=config, outcome="diverged" if diverged else "completed",
-        episode_returns=train_r, episode_lengths=train_l, eval_returns=eval_r, eval_lengths=eval_l,
-        steps=train_steps + eval_steps, seconds=seconds, path="atari", n_features=fa.FEATURE_SPACE_SIZE,
-        diverged_episode=len(train_r) if diverged else None,
-        extra={"frames": (train_steps + eval_steps) * frame_skip, "probe_frames": locator.probe_frames},
+    result = train_then_evaluate(
+        lambda episodes, steps, report: play_episodes(game.start(), agent, episodes, steps, report),
+        agent, config, budget, progress, path="atari", n_features=fa.FEATURE_SPACE_SIZE,
     )
+    result.extra = {"frames": result.steps * frame_skip, "probe_frames": locator.probe_frames}
+    return result

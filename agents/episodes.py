@@ -22,7 +22,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-__all__ = ["EpisodeEnv", "Progress", "REPORT_SECONDS", "play_episodes"]
+from agents.config import TrialConfig, TrialResult
+
+__all__ = ["EpisodeEnv", "Progress", "REPORT_SECONDS", "play_episodes", "train_then_evaluate"]
 
 Progress = Callable[[int, int, int], None]
 """progress(episodes_done, episodes_planned, agent_steps_so_far)."""
@@ -84,3 +86,37 @@ def play_episodes(
     if progress is not None:
         progress(len(returns), episodes, steps)
     return np.asarray(returns, dtype=np.float64), np.asarray(lengths, dtype=np.int64), steps
+
+
+Run = Callable[[int, int, "Progress | None"], tuple[np.ndarray, np.ndarray, int]]
+"""run(episodes, step_budget or -1, progress) -> (returns, lengths, agent steps): one phase of episodes."""
+
+
+def train_then_evaluate(
+    run: Run, agent: Any, config: TrialConfig, budget: int, progress: Progress | None, **fields: Any
+) -> TrialResult:
+    """The trial protocol of every path: train, then evaluate with learning off.
+
+    Trains ``config.episodes`` within ``budget`` agent steps (-1 for none).  Unless the weights
+    diverged, then runs ``config.eval_episodes`` with alpha = 0 and the same epsilon.  ``fields``
+    are the path's own TrialResult fields (``path``, ``n_features``, ...).
+    """
+    t0 = time.perf_counter()
+    train_r, train_l, train_steps = run(config.episodes, budget, progress)
+    diverged = agent.diverged
+    eval_r, eval_l, eval_steps = np.zeros(0), np.zeros(0, dtype=np.int64), 0
+    if not diverged and config.eval_episodes > 0:
+        agent.set_learning(False)
+        eval_r, eval_l, eval_steps = run(config.eval_episodes, -1, None)
+    return TrialResult(
+        config=config,
+        outcome="diverged" if diverged else "completed",
+        episode_returns=train_r,
+        episode_lengths=train_l,
+        eval_returns=eval_r,
+        eval_lengths=eval_l,
+        steps=train_steps + eval_steps,
+        seconds=time.perf_counter() - t0,
+        diverged_episode=int(train_r.size) if diverged else None,
+        **fields,
+    )

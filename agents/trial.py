@@ -20,7 +20,7 @@ from agents import dynamics
 from agents.atari import check_atari, is_atari, run_atari_trial
 from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
 from agents.envs import EnvSpec, env_spec, make_env, observe, reset
-from agents.episodes import Progress, play_episodes
+from agents.episodes import Progress, play_episodes, train_then_evaluate
 from agents.loops import ACROBOT, run_episodes
 from agents.sarsa import SarsaAgent
 from features.hashing import Hasher
@@ -90,24 +90,11 @@ def run_trial(config: TrialConfig, progress: Progress | None = None) -> TrialRes
     env_seed = derive_seed(config.seed, "env")
     runner = _Compiled(spec, coder, agent, env_seed, config) if path == "compiled" else _Generic(
         spec, coder, agent, env_seed, config)
-    t0 = time.perf_counter()
     budget = -1 if config.max_steps is None else config.max_steps
-    train_r, train_l, train_steps = runner.run(config.episodes, budget, progress)
-    diverged = agent.diverged
-    eval_r = np.zeros(0)
-    eval_l = np.zeros(0, dtype=np.int64)
-    eval_steps = 0
-    if not diverged and config.eval_episodes > 0:
-        agent.set_learning(False)
-        eval_r, eval_l, eval_steps = runner.run(config.eval_episodes, -1, None)
-    seconds = time.perf_counter() - t0
-    runner.close()
-    return TrialResult(
-        config=config, outcome="diverged" if diverged else "completed",
-        episode_returns=train_r, episode_lengths=train_l, eval_returns=eval_r, eval_lengths=eval_l,
-        steps=train_steps + eval_steps, seconds=seconds, path=path, n_features=coder.n_features,
-        diverged_episode=int(train_r.size) if diverged else None,
-    )
+    try:
+        return train_then_evaluate(runner.run, agent, config, budget, progress, path=path, n_features=coder.n_features)
+    finally:
+        runner.close()
 
 
 class _Compiled:
