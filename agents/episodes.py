@@ -1,4 +1,5 @@
-"""The episode loop shared by every Python-driven path (gymnasium envs, Atari through the ALE).
+"""The episode loop shared by every Python-driven path (gymnasium envs, Atari through the ALE), and
+the train-then-evaluate protocol shared by every trial (``train_then_evaluate``).
 
 An environment is wrapped in a small adapter with three methods, so that one loop can run the
 Dopamine-style agent interface (``begin_episode`` / ``step`` / ``end_episode``) of both
