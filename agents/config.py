@@ -72,6 +72,10 @@ class TrialConfig:
         observation transform).
     :param high: tile-coding upper bounds.
     :param traces: ``accumulating`` or ``replacing``.
+    :param trace_threshold: 0 (default) keeps every eligibility trace, which is eq. (2)/(5) exactly.
+        A value > 0 is an approximation, opt-in: traces whose magnitude falls below it are dropped
+        (0.01 is the cut-off of Sutton's tile-coding code, and of this project's results before the
+        exact learner), kept to reproduce those results and for the ablation.
     :param layout: ``per_action`` (default) or ``shared``; see ``m``.
     :param max_episode_steps: episode cap (5,000 in the paper).
     :param max_steps: optional budget of agent steps over all training episodes.
@@ -98,6 +102,7 @@ class TrialConfig:
     low: tuple[float, ...] | None = None
     high: tuple[float, ...] | None = None
     traces: str = "accumulating"
+    trace_threshold: float = 0.0
     layout: str = "per_action"
     max_episode_steps: int = 5000
     max_steps: int | None = None
@@ -140,6 +145,7 @@ class TrialConfig:
                     raise ConfigError("high", f"each bound must be finite with high > low; got [{lo}, {hi}]")
         if self.traces not in TRACES:
             raise ConfigError("traces", f"must be one of {', '.join(TRACES)}; got {self.traces!r}")
+        _check_real("trace_threshold", self.trace_threshold, 0.0, 1.0)
         if self.layout not in LAYOUTS:
             raise ConfigError("layout", f"must be one of {', '.join(LAYOUTS)}; got {self.layout!r}")
         _check_int("max_episode_steps", self.max_episode_steps, 1)
