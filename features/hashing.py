@@ -15,8 +15,15 @@ Families (all arithmetic exact in GF(p), p = 2^61 - 1, the Mersenne prime):
   is even, else -1.  Eq. (4).  (p is odd, so P[xi = +1] = (p + 1) / 2p: a bias of 2^-62.)
 * ``dependent_sign`` the common practice of scikit-learn's ``FeatureHasher`` and several RL
   codebases: the sign is a bit of the *same* hash value that picks the bucket
-  (here bit 60 of (a x + b) mod p), not an independent function.  Given for comparison only:
-  xi is then correlated with h, and the unbiasedness argument of Sec. 2.2 does not apply.
+  (here bit 60 of v(x) = (a x + b) mod p), not an independent function.  Given for comparison.
+  It is *not* correlated with h: v(x) and v(y) of two distinct keys are a pair of distinct uniform
+  values of GF(p), so bit 60 and v mod m are nearly independent, and E[xi(x) xi(y) | h(x) = h(y)]
+  is 0 up to O(m / p) (tested).  The inner products of Sec. 2.2 are therefore unbiased, as under
+  tug-of-war.  What it lacks is 4-wise independence: v is linear in x, so four keys w, x, y, z
+  with w + z = x + y (four consecutive keys, for one; tile ids are full of such quadruples) have
+  v(w) + v(z) = v(x) + v(y) mod p, and their four signs are dependent:
+  E[xi(5) xi(6) xi(7) xi(8)] = 0.33, not 0 (tested).  So the arguments that need fourth moments
+  of xi (the variance of the sketch's inner products) do not carry over.
 * ``none``        the full vector: h(x) = x, xi = +1.  Needs x < m = n.
 
 Keys must be non-negative and below p; every feature space in this project is far smaller.
@@ -38,6 +45,7 @@ from numba.extending import intrinsic
 __all__ = [
     "METHODS",
     "METHOD_CODES",
+    "METHOD_COLORS",
     "MERSENNE_P",
     "Hasher",
     "draw_params",
@@ -55,6 +63,10 @@ MERSENNE_P = (1 << 61) - 1
 METHODS = ("none", "standard", "tug_of_war", "dependent_sign")
 METHOD_CODES = {name: code for code, name in enumerate(METHODS)}
 NONE, STANDARD, TUG_OF_WAR, DEPENDENT_SIGN = range(4)
+# One colour per method in every figure (matplotlib names), so a method reads the same across
+# Figure 1, Figure 2 and the ablations; standard and tug-of-war keep the colours the Figure 2
+# report already used.
+METHOD_COLORS = {"none": "0.4", "standard": "tab:blue", "tug_of_war": "tab:red", "dependent_sign": "tab:green"}
 
 # numba promotes mixed int64/uint64 arithmetic to float64, which would silently lose bits;
 # every constant in the kernels is therefore a typed uint64.

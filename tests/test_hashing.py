@@ -2,10 +2,22 @@
 
 import random
 
+import numba as nb
 import numpy as np
 import pytest
 
-from features.hashing import MERSENNE_P, METHODS, Hasher, draw_params, mulmod61
+from features.hashing import (
+    MERSENNE_P,
+    METHOD_CODES,
+    METHODS,
+    STANDARD,
+    Hasher,
+    bucket,
+    draw_params,
+    mulmod61,
+    sign,
+    with_modulus,
+)
 
 P = MERSENNE_P
 N_SEEDS = 20_000
@@ -142,6 +154,60 @@ def test_tug_of_war_inner_products_are_unbiased_and_standard_ones_are_not():
     assert std.mean() - exact > 10 * std_err, (std.mean(), exact, std_err)
     predicted_bias = (theta.sum() * phi.sum() - exact) / m
     assert abs((std.mean() - exact) - predicted_bias) < 4.5 * std_err + 0.05 * predicted_bias
+
+
+@nb.njit(cache=True)
+def _buckets_and_signs(method, params, m, keys):
+    """h and xi of ``keys`` under every row of ``params``: [H, K] each, with the library's own kernels."""
+    b = np.empty((params.shape[0], keys.shape[0]), dtype=np.int64)
+    s = np.empty((params.shape[0], keys.shape[0]))
+    for i in range(params.shape[0]):
+        for j in range(keys.shape[0]):
+            b[i, j] = bucket(STANDARD, params[i], m, keys[j])
+            s[i, j] = sign(method, params[i], keys[j])
+    return b, s
+
+
+@pytest.fixture(scope="module")
+def many_functions():
+    """200,000 random (a, b, c0..c3), as Figure 1 draws them; enough for ~20,000 collisions at m = 10."""
+    from agents.bias import chunk_params
+
+    return with_modulus(chunk_params(2012, 0, 200_000), 10)
+
+
+# consecutive keys 5..8 satisfy 5 + 8 = 6 + 7; keys 1000 and 123457 break every such relation
+_KEYS = np.array([5, 6, 7, 8, 1000, 123457], dtype=np.int64)
+
+
+@pytest.mark.parametrize("method", ["dependent_sign", "tug_of_war"])
+def test_signs_are_uncorrelated_with_the_bucket(many_functions, method):
+    """E[xi(x) xi(y) | h(x) = h(y)] = 0: a colliding pair's signs cancel on average (Sec. 2.2)."""
+    b, s = _buckets_and_signs(METHOD_CODES[method], many_functions, 10, _KEYS)
+    for i, j in [(0, 1), (0, 4), (4, 5)]:
+        hit = b[:, i] == b[:, j]
+        n = int(hit.sum())
+        assert n > 15_000  # about 1/m of the 200,000 functions collide on each pair
+        value = float((s[hit, i] * s[hit, j]).mean())
+        # a mean of n independent +-1 products: standard error 1/sqrt(n)
+        assert abs(value) < 4.5 / np.sqrt(n), f"E[xi xi | collision] = {value:.4f} over {n} collisions"
+        assert abs(float((s[:, i] * s[:, j]).mean())) < 4.5 / np.sqrt(s.shape[0])
+    assert abs(float(s[:, 0].mean())) < 4.5 / np.sqrt(s.shape[0])
+
+
+def test_dependent_sign_is_not_four_wise_independent_and_tug_of_war_is(many_functions):
+    """Four consecutive keys: E[xi5 xi6 xi7 xi8] is far from 0 when xi is a bit of the linear (a x + b) mod p."""
+    n = many_functions.shape[0]
+    tol = 4.5 / np.sqrt(n)  # a mean of n +-1 values, if it were 0
+    _, dep = _buckets_and_signs(METHOD_CODES["dependent_sign"], many_functions, 10, _KEYS)
+    _, tow = _buckets_and_signs(METHOD_CODES["tug_of_war"], many_functions, 10, _KEYS)
+    dep4 = float(dep[:, :4].prod(axis=1).mean())
+    tow4 = float(tow[:, :4].prod(axis=1).mean())
+    assert dep4 > 0.25, f"dependent_sign E[xi5 xi6 xi7 xi8] = {dep4:.4f}"  # measured 0.33; 0 would be 4-wise
+    assert abs(tow4) < tol, f"tug_of_war E[xi5 xi6 xi7 xi8] = {tow4:.4f}"
+    # with no additive relation among the keys, dependent_sign's fourth moment vanishes too
+    other = float(dep[:, [0, 1, 4, 5]].prod(axis=1).mean())
+    assert abs(other) < tol, f"dependent_sign E[xi5 xi6 xi1000 xi123457] = {other:.4f}"
 
 
 def test_every_method_is_listed():
