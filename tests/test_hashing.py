@@ -170,10 +170,11 @@ def _buckets_and_signs(method, params, m, keys):
 
 @pytest.fixture(scope="module")
 def many_functions():
-    """200,000 random (a, b, c0..c3), as Figure 1 draws them; enough for ~20,000 collisions at m = 10."""
-    from agents.bias import chunk_params
-
-    return with_modulus(chunk_params(2012, 0, 200_000), 10)
+    """200,000 random (a, b, c0..c3), uniform over GF(p) with a >= 1; ~20,000 collisions a pair at m = 10."""
+    rng = np.random.default_rng(2012)
+    params = rng.integers(0, P, size=(200_000, 6), dtype=np.int64)
+    params[:, 0] = rng.integers(1, P, size=200_000, dtype=np.int64)
+    return with_modulus(params.astype(np.uint64), 10)
 
 
 # consecutive keys 5..8 satisfy 5 + 8 = 6 + 7; keys 1000 and 123457 break every such relation
