@@ -6,8 +6,15 @@ with one tile width to spare, and every displaced grid still covers the whole bo
 ``bins_d`` tiles per dimension and no clipping.
 
 Offset scheme (asymmetric displacement, Sutton & Barto Sec. 9.5.4): tiling ``t`` is shifted,
-in dimension ``d``, by ``((t * (2 d + 1)) mod tilings) / tilings`` of a tile width.  The odd
-multipliers (1, 3, 5, ...) keep the tilings from shifting along the diagonal together.
+in dimension ``d``, by ``((t * u_d) mod tilings) / tilings`` of a tile width, with the
+displacement vector ``u = displacements(tilings, dims)``.  Sutton & Barto's odd numbers
+(1, 3, 5, 7, ...) keep the tilings from shifting along the diagonal together, but ``t * u_d mod T``
+takes only ``T / gcd(u_d, T)`` values: with Acrobot's 48 tilings, u = 3 gives theta2 16 distinct
+offsets instead of 48.  So ``u_d`` is the d-th odd number that is coprime to T and distinct from
+the earlier ones modulo T.  Then every dimension gets all T offsets ``0, 1/T, ..., (T-1)/T``, for
+any T.  Only if T has fewer such residues than there are dimensions (e.g. T = 6, which has two,
+1 and 5) do they repeat, from the first.  For Mountain Car (T = 10) this is (1, 3), as before. For
+Acrobot (T = 48) it is (1, 5, 7, 11) instead of (1, 3, 5, 7).
 
 Observation ``x`` falls, in tiling ``t``, into tile coordinates
 ``c_d = floor((clip(x_d, low_d, high_d) - low_d) / w_d + offset_{t,d})`` in ``[0, bins_d)``.
@@ -20,12 +27,13 @@ A state-action feature, where a layout needs one, is ``state_id * n_actions + ac
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
 
-__all__ = ["TileCoder", "tile_ids", "state_action_ids"]
+__all__ = ["TileCoder", "tile_ids", "state_action_ids", "displacements"]
 
 
 @nb.njit(cache=True)
@@ -58,6 +66,23 @@ def tile_ids(x, low, high, inv_width, offsets, strides, bins, out):
                 c = 0
             idx += c * strides[k]
         out[t] = idx
+
+
+def displacements(tilings: int, dims: int) -> tuple[int, ...]:
+    """The displacement vector u: the first odd numbers coprime to ``tilings``, distinct modulo it.
+
+    Coprime, so that ``t * u_d mod tilings`` runs over every residue as t does (all T offsets);
+    distinct modulo T, so that no two dimensions are displaced alike.  T = 1 gives (1, 1, ...).
+    """
+    T = int(tilings)
+    if T < 1 or int(dims) < 1:
+        raise ValueError(f"tilings and dims must be >= 1, got {tilings} and {dims}")
+    # every unit modulo T has an odd representative below 2T (r or r + T), so this scan finds them all
+    units: list[int] = []
+    for u in range(1, 2 * T + 1, 2):
+        if math.gcd(u, T) == 1 and all((u - v) % T for v in units):
+            units.append(u)
+    return tuple(units[d % len(units)] for d in range(int(dims)))
 
 
 def state_action_ids(state_ids: np.ndarray, action: int, n_actions: int) -> np.ndarray:
@@ -101,8 +126,8 @@ class TileCoder:
         object.__setattr__(self, "tilings", int(tilings))
         object.__setattr__(self, "bins", tuple(int(b) for b in bins_a))
         t = np.arange(self.tilings)[:, None]
-        dims = np.arange(d)[None, :]
-        offsets = ((t * (2 * dims + 1)) % self.tilings) / self.tilings
+        u = np.asarray(displacements(self.tilings, d), dtype=np.int64)[None, :]
+        offsets = ((t * u) % self.tilings) / self.tilings
         strides = np.ones(d, dtype=np.int64)
         for k in range(d - 2, -1, -1):
             strides[k] = strides[k + 1] * bins_a[k + 1]

@@ -1,9 +1,11 @@
 """Grid tile coding: index space, compiled == vectorised form, displacement, generalisation."""
 
+import math
+
 import numpy as np
 import pytest
 
-from features.tiles import TileCoder, state_action_ids
+from features.tiles import TileCoder, displacements, state_action_ids
 
 
 def test_paper_index_spaces():
@@ -61,6 +63,28 @@ def test_offsets_are_asymmetric_across_dimensions():
     assert offsets.shape == (10, 2)
     assert not np.allclose(offsets[:, 0], offsets[:, 1])
     assert sorted(np.round(offsets[:, 1] * 10).astype(int)) == list(range(10))
+
+
+@pytest.mark.parametrize("dims", [1, 2, 4, 6])
+def test_every_dimension_gets_all_tilings_distinct_offsets_for_any_tiling_count(dims):
+    """For T = 1..128 each dimension's offsets are exactly {0, 1/T, ..., (T-1)/T}, and no two dimensions
+    move together unless T has fewer units than there are dimensions."""
+    for T in range(1, 129):
+        offsets = TileCoder(np.zeros(dims), np.ones(dims), T, 3).kernel_args[3]
+        for d in range(dims):
+            assert sorted(np.rint(offsets[:, d] * T).astype(int).tolist()) == list(range(T)), (T, d)
+        n_units = sum(math.gcd(r, T) == 1 for r in range(T)) if T > 1 else 1
+        distinct = len({tuple(offsets[:, d]) for d in range(dims)})
+        assert distinct == min(dims, n_units), (T, displacements(T, dims))
+
+
+def test_displacements_are_odd_and_keep_the_paper_domains_asymmetric():
+    assert displacements(10, 2) == (1, 3)  # Mountain Car: unchanged from Sutton & Barto's (1, 3)
+    assert displacements(8, 4) == (1, 3, 5, 7)  # a power of two: Sutton & Barto's own vector
+    u = displacements(48, 4)  # Acrobot: (1, 3, 5, 7) would give u = 3 only 48 / 3 = 16 offsets
+    assert u == (1, 5, 7, 11) and all(math.gcd(v, 48) == 1 for v in u)
+    with pytest.raises(ValueError, match="tilings"):
+        displacements(0, 2)
 
 
 def test_state_action_ids_fold_the_action():
