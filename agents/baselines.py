@@ -32,8 +32,13 @@ def _random_episodes(env, nips, starts, n_actions, cap, rng, lengths):
 
 
 def random_agent_lengths(env_id: str, episodes: int = 500, max_episode_steps: int = 5000, seed: int = 0,
-                         book_or_nips: str = "nips") -> np.ndarray:
-    """Episode lengths (steps to goal, capped) of the uniformly random policy on Mountain Car or Acrobot."""
+                         book_or_nips: str = "book") -> np.ndarray:
+    """Episode lengths (steps to goal, capped) of the uniformly random policy on Mountain Car or Acrobot.
+
+    ``book_or_nips`` is Acrobot's dynamics, ``book`` by default as in ``agents.envs``.
+    """
+    if book_or_nips not in ("book", "nips"):
+        raise ValueError(f"book_or_nips must be 'book' or 'nips'; got {book_or_nips!r}")
     if env_id == "MountainCar-v0":
         env, starts = MOUNTAIN_CAR, np.tile(np.asarray(dynamics.MOUNTAIN_CAR_START, dtype=np.float64), (episodes, 1))
     elif env_id == "Acrobot-v1":

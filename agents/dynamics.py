@@ -12,11 +12,14 @@ Choices (the paper is Bellemare, Veness & Bowling, NIPS 2012, Sec. 4.2.1):
 * Mountain Car starts from the fixed state ``MOUNTAIN_CAR_START = (-0.5, 0.0)`` ("we used the
   fixed starting-state version of Mountain Car"), not gymnasium's uniform [-0.6, -0.4] position.
   Reward is -1 on every step, the terminal one included (``mountain_car_reward``).
-* Acrobot uses ``book_or_nips="nips"`` by default in this project: the paper uses "the standard
-  environment dynamics [22]", and [22] is Sutton (1996, NIPS).  Gymnasium's own default is
-  ``"book"`` (Sutton & Barto, which adds a ``-m2 l1 lc2 dtheta1^2 sin(theta2)`` term to
-  ``ddtheta2``); it stays available through ``nips=False``.  Reward is -1 per step and 0 on the
-  terminal step, as gymnasium gives it (``acrobot_reward``).
+* Acrobot uses ``book_or_nips="book"`` by default in this project (``agents.envs``), as gymnasium
+  does: the book's equations (Sutton & Barto) add a ``-m2 l1 lc2 dtheta1^2 sin(theta2)`` term to
+  ``ddtheta2`` that the NIPS paper's printed equations lack, and gymnasium's ``AcrobotEnv``
+  docstring records that "R. Sutton confirmed in personal correspondence that the experimental
+  results shown in the paper and the book were generated with the equations shown in the book".
+  The paper's "standard environment dynamics [22]" (Sutton 1996) are therefore the book's.  The
+  printed NIPS equations stay available through ``nips=True``.  Reward is -1 per step and 0 on
+  the terminal step, as gymnasium gives it (``acrobot_reward``).
 * The paper tiles Acrobot over (theta1, theta2, dtheta1, dtheta2), gymnasium observes
   (cos t1, sin t1, cos t2, sin t2, dt1, dt2); ``acrobot_angles`` maps the latter to the former
   with ``atan2``.  Both the compiled and the generic path apply it to the float32-rounded
@@ -282,8 +285,8 @@ def acrobot_step(state: np.ndarray, action: int, nips: bool) -> bool:
     Args:
       state: float64[4] (theta1, theta2, dtheta1, dtheta2), modified in place.
       action: 0, 1 or 2, torque -1, 0 or +1 on the actuated joint.
-      nips: True for ``book_or_nips="nips"`` (Sutton 1996, the project default), False for
-        gymnasium's default ``"book"`` dynamics.
+      nips: False for ``book_or_nips="book"`` (Sutton & Barto's equations, gymnasium's and this
+        project's default), True for ``"nips"`` (the equations as printed in Sutton 1996).
 
     Returns:
       bool: ``terminated`` (-cos(theta1) - cos(theta1 + theta2) > 1).

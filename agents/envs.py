@@ -3,10 +3,15 @@
 * ``MountainCar-v0``: gymnasium's dynamics, with the paper's fixed start state (position -0.5,
   velocity 0) instead of gymnasium's uniform start, "to reduce the variance in our results".
   10 tilings of 9 x 9 over (position, velocity).
-* ``Acrobot-v1``: gymnasium's dynamics with ``book_or_nips="nips"`` by default, since the paper
-  takes "the standard environment dynamics [22]" from Sutton (1996); ``env_kwargs={"book_or_nips":
-  "book"}`` selects the book's.  Tiles are over (theta1, theta2, dtheta1, dtheta2), recovered from
-  gymnasium's (cos, sin) observation with atan2.  48 tilings of 6^4.
+* ``Acrobot-v1``: gymnasium's dynamics with ``book_or_nips="book"`` by default (gymnasium's own
+  default).  The paper takes "the standard environment dynamics [22]", [22] being Sutton (1996,
+  NIPS), whose printed equations lack a term of the book's.  Gymnasium's ``AcrobotEnv`` docstring
+  (gymnasium 1.4, ``gymnasium/envs/classic_control/acrobot.py``) says: "R. Sutton confirmed in
+  personal correspondence that the experimental results shown in the paper and the book were
+  generated with the equations shown in the book."  So the book's equations are the standard
+  dynamics.  ``env_kwargs={"book_or_nips": "nips"}`` keeps the paper's printed equations as an
+  option (this project's default before).  Tiles are over (theta1, theta2, dtheta1, dtheta2),
+  recovered from gymnasium's (cos, sin) observation with atan2.  48 tilings of 6^4.
 * Anything else with a 1-D Box observation and Discrete actions runs on the generic path, tiled over
   the observation space's bounds (or explicit ``low``/``high``), 8 tilings of 8 bins by default.
 
@@ -58,7 +63,7 @@ _SPECIAL = {
     ),
     "Acrobot-v1": dict(
         tilings=48, bins=6, compiled=ACROBOT, transform=_acrobot_transform,
-        fixed_start=None, kwargs={"book_or_nips": "nips"},
+        fixed_start=None, kwargs={"book_or_nips": "book"},
         low=dynamics.ACROBOT_LOW, high=dynamics.ACROBOT_HIGH,
     ),
 }

@@ -196,6 +196,31 @@ def test_nips_and_book_dynamics_differ():
     assert np.all(a[2:] != b[2:])
 
 
+def test_acrobot_defaults_to_the_books_dynamics_as_gymnasium_does():
+    """The project's default Acrobot is gymnasium's default (the book's equations); nips is an option."""
+    from agents.baselines import random_agent_lengths
+    from agents.config import TrialConfig
+    from agents.envs import env_spec, make_env
+    from gymnasium.envs.classic_control.acrobot import AcrobotEnv
+
+    assert AcrobotEnv.book_or_nips == "book"
+    spec = env_spec(TrialConfig(env_id="Acrobot-v1"))
+    assert spec.env_kwargs == {"book_or_nips": "book"}
+    env = make_env(spec, 10)
+    assert env.unwrapped.book_or_nips == "book"
+    env.close()
+    nips = env_spec(TrialConfig(env_id="Acrobot-v1", env_kwargs={"book_or_nips": "nips"}))
+    assert nips.env_kwargs == {"book_or_nips": "nips"}
+    # the random-agent reference level follows the same default
+    default = random_agent_lengths("Acrobot-v1", episodes=20, max_episode_steps=2000)
+    assert default.tolist() == random_agent_lengths("Acrobot-v1", episodes=20, max_episode_steps=2000,
+                                                    book_or_nips="book").tolist()
+    assert default.tolist() != random_agent_lengths("Acrobot-v1", episodes=20, max_episode_steps=2000,
+                                                    book_or_nips="nips").tolist()
+    with pytest.raises(ValueError, match="book_or_nips"):
+        random_agent_lengths("Acrobot-v1", episodes=1, book_or_nips="Book")
+
+
 def test_acrobot_initial_states_match_consecutive_resets():
     env = gym.make("Acrobot-v1").unwrapped
     for seed in (0, 12345):
