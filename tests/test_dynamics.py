@@ -198,10 +198,11 @@ def test_nips_and_book_dynamics_differ():
 
 def test_acrobot_defaults_to_the_books_dynamics_as_gymnasium_does():
     """The project's default Acrobot is gymnasium's default (the book's equations); nips is an option."""
+    from gymnasium.envs.classic_control.acrobot import AcrobotEnv
+
     from agents.baselines import random_agent_lengths
     from agents.config import TrialConfig
     from agents.envs import env_spec, make_env
-    from gymnasium.envs.classic_control.acrobot import AcrobotEnv
 
     assert AcrobotEnv.book_or_nips == "book"
     spec = env_spec(TrialConfig(env_id="Acrobot-v1"))
