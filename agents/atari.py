@@ -31,28 +31,15 @@ at k = 10,000, all below tug-of-war's 0.5.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba as nb
 import numpy as np
 
 from agents.avatar import AvatarLocator
 from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
 from agents.episodes import play_episodes, train_then_evaluate
-from agents.sarsa import (
-    I_ACTION,
-    I_ACTIONS,
-    I_DIVERGED,
-    I_K,
-    I_LEARNING,
-    I_NORM,
-    R_EPSILON,
-    R_GAMMA,
-    R_QCUR,
-    _check_divergence,
-    end_episode,
-    epsilon_greedy,
-    learn,
-    make_agent_state,
-)
+from agents.sarsa import AgentState, end_episode, end_traces, epsilon_greedy, make_agent_state, set_current, td_step
 from features import atari as fa
 from features.hashing import Hasher, bucket, sign
 
@@ -171,67 +158,88 @@ def hashed_state(screen, av_row, av_col, ext, cache, method, params, m, pos, out
     return k, n
 
 
+class TileHashes(NamedTuple):
+    """The hashed codes of each tile: absolute (abs_*), relative (rel_*), and the avatar tile the
+    relative ones were computed for (``rel_at``, -1: stale)."""
+
+    abs_b: np.ndarray
+    abs_s: np.ndarray
+    rel_b: np.ndarray
+    rel_s: np.ndarray
+    rel_at: np.ndarray
+
+
+class AtariBuffers(NamedTuple):
+    """What one Atari step works in besides the agent state: the feature extractor's arrays
+    (``features.atari``), the per-tile hash cache, and phi~(s) aggregated by bucket."""
+
+    ext: tuple  # (prev, codes, counts, dirty, scratch) of features.atari.IncrementalExtractor
+    cache: TileHashes
+    pos: np.ndarray  # int64[m]: bucket -> slot of feat_b, all -1 between calls
+    feat_b: np.ndarray  # int64[MAX_ACTIVE]: buckets, then rows of the chosen action
+    feat_w: np.ndarray  # float64[MAX_ACTIVE]: the summed signs per bucket
+    feat_ids: np.ndarray  # int64[MAX_ACTIVE] feature ids (shared layout), else int64[1]
+
+
 @nb.njit(cache=True)
-def _q_per_action(theta, out_b, out_w, n, n_actions, q):
+def _q_per_action(agent, out_b, out_w, n, q):
+    n_actions = agent.n_actions
+    g = agent.g[0]
     for a in range(n_actions):
         q[a] = 0.0
     for j in range(n):
         row = out_b[j] * n_actions
         w = out_w[j]
         for a in range(n_actions):
-            q[a] += w * theta[row + a]
+            i = row + a
+            q[a] += w * (agent.base[i] + agent.trace[i] * g - agent.trace_g[i])
 
 
 @nb.njit(cache=True)
-def _q_shared(theta, method, params, m, ids, k, n_actions, q):
+def _q_shared(agent, params, ids, k, q):
+    n_actions = agent.n_actions
+    g = agent.g[0]
     for a in range(n_actions):
         acc = 0.0
         for j in range(k):
             key = ids[j] * n_actions + a
-            acc += sign(method, params, key) * theta[bucket(method, params, m, key)]
+            i = bucket(agent.method, params, agent.m, key)
+            acc += sign(agent.method, params, key) * (agent.base[i] + agent.trace[i] * g - agent.trace_g[i])
         q[a] = acc
 
 
 @nb.njit(cache=True)
-def atari_step(first, reward, screen, av_row, av_col, ext, cache, agent, params, shared, pos, feat_b, feat_w,
-               feat_ids, cur_idx, cur_sgn, q, rng):
-    """Observe s_{t+1} (and r_t unless ``first``): choose a_{t+1} epsilon-greedily, learn; returns it."""
-    theta, ints, reals = agent[0], agent[5], agent[6]
-    method = ints[0]
-    m = ints[1]
-    n_actions = ints[I_ACTIONS]
-    if shared:
-        prev, codes, counts, dirty, scratch = ext
+def atari_step(agent, params, buf, first, reward, screen, av_row, av_col, q, rng):
+    """Observe s_{t+1} (and r_t unless ``first``): choose a_{t+1} epsilon-greedily, learn; returns it.
+
+    The TD step is ``agents.sarsa.td_step``, the same as on every other path; phi~(s, a) is
+    aggregated by bucket (n entries for k active features), and alpha is divided by k.
+    """
+    n_actions = agent.n_actions
+    method, m = agent.method, agent.m
+    feat_b, feat_w = buf.feat_b, buf.feat_w
+    if agent.shared:
+        prev, codes, counts, dirty, scratch = buf.ext
         fa.update_tiles(screen, prev, codes, counts, dirty, scratch)
-        k = fa.emit_ids(codes, counts, av_row, av_col, feat_ids)
+        k = fa.emit_ids(codes, counts, av_row, av_col, buf.feat_ids)
         n = k
-        _q_shared(theta, method, params, m, feat_ids, k, n_actions, q)
+        _q_shared(agent, params, buf.feat_ids, k, q)
     else:
-        k, n = hashed_state(screen, av_row, av_col, ext, cache, method, params, m, pos, feat_b, feat_w)
-        _q_per_action(theta, feat_b, feat_w, n, n_actions, q)
-    a = epsilon_greedy(q, n_actions, reals[R_EPSILON], rng)
+        k, n = hashed_state(screen, av_row, av_col, buf.ext, buf.cache, method, params, m, buf.pos, feat_b, feat_w)
+        _q_per_action(agent, feat_b, feat_w, n, q)
+    a = epsilon_greedy(q, n_actions, agent.epsilon, rng)
     for j in range(n):
-        if shared:
-            key = feat_ids[j] * n_actions + a
+        if agent.shared:
+            key = buf.feat_ids[j] * n_actions + a
             feat_b[j] = bucket(method, params, m, key)
             feat_w[j] = sign(method, params, key)
         else:
             feat_b[j] = feat_b[j] * n_actions + a
-    if not first and ints[I_LEARNING] != 0:
-        delta = reward + reals[R_GAMMA] * q[a] - reals[R_QCUR]
-        learn(agent, cur_idx, cur_sgn, ints[I_K], ints[I_NORM], delta)
-        qa = 0.0
-        for j in range(n):
-            qa += feat_w[j] * theta[feat_b[j]]
-        q[a] = qa
-        _check_divergence(ints, reals, qa, delta)
-    for j in range(n):
-        cur_idx[j] = feat_b[j]
-        cur_sgn[j] = feat_w[j]
-    ints[I_K] = n
-    ints[I_NORM] = k
-    ints[I_ACTION] = a
-    reals[R_QCUR] = q[a]
+    if first:
+        end_traces(agent)  # a cut (not terminal) episode leaves traces behind
+        set_current(agent, feat_b, feat_w, n, k, a, q[a])
+    else:
+        q[a] = td_step(agent, reward, feat_b, feat_w, n, k, a, q[a])
     return a
 
 
@@ -240,46 +248,48 @@ class AtariAgent:
     ``step(reward, screen, avatar)``, ``end_episode(reward)``, as ``agents.sarsa.SarsaAgent``."""
 
     def __init__(self, n_actions: int, hasher: Hasher, *, seed: int, layout: str, alpha: float, gamma: float,
-                 lambda_: float, epsilon: float, replacing: bool = False) -> None:
+                 lambda_: float, epsilon: float, replacing: bool = False, trace_threshold: float = 0.0) -> None:
         if hasher.method == "none":
             raise ValueError("Atari needs a hashed table: 'none' would be 569,856,000 weights per action")
         self.n_actions = n_actions
         self.hasher = hasher
         self.shared = layout == "shared"
-        self.state = make_agent_state(n_actions, hasher, layout=layout, alpha=alpha, gamma=gamma, lambda_=lambda_,
-                                      epsilon=epsilon, replacing=replacing)
+        self.state: AgentState = make_agent_state(
+            n_actions, hasher, layout=layout, alpha=alpha, gamma=gamma, lambda_=lambda_, epsilon=epsilon,
+            replacing=replacing, trace_threshold=trace_threshold, max_active=fa.MAX_ACTIVE)
         self.rng = np.array([seed], dtype=np.uint64)
         self.extractor = fa.IncrementalExtractor()
         e = self.extractor
-        self.ext = (e.prev, e.codes, e.counts, e.dirty, e.scratch)
         shape = e.codes.shape
-        self.cache = (np.zeros(shape, np.int64), np.zeros(shape), np.zeros(shape, np.int64), np.zeros(shape),
-                      np.full(fa.N_TILES, -1, np.int64))
-        self.pos = np.full(hasher.m, -1, np.int64)
-        self.feat_b = np.zeros(fa.MAX_ACTIVE, np.int64)
-        self.feat_w = np.zeros(fa.MAX_ACTIVE)
-        self.feat_ids = np.zeros(fa.MAX_ACTIVE if self.shared else 1, np.int64)
-        self.cur_idx = np.zeros(fa.MAX_ACTIVE, np.int64)
-        self.cur_sgn = np.zeros(fa.MAX_ACTIVE)
+        self.buffers = AtariBuffers(
+            ext=(e.prev, e.codes, e.counts, e.dirty, e.scratch),
+            cache=TileHashes(np.zeros(shape, np.int64), np.zeros(shape), np.zeros(shape, np.int64), np.zeros(shape),
+                             np.full(fa.N_TILES, -1, np.int64)),
+            pos=np.full(hasher.m, -1, np.int64),
+            feat_b=np.zeros(fa.MAX_ACTIVE, np.int64),
+            feat_w=np.zeros(fa.MAX_ACTIVE),
+            feat_ids=np.zeros(fa.MAX_ACTIVE if self.shared else 1, np.int64),
+        )
         self.q = np.zeros(n_actions)
+
+    # The buffers under the names that ``hashed_state``'s callers (tests, benchmarks) pass.
+    ext = property(lambda self: self.buffers.ext)
+    cache = property(lambda self: self.buffers.cache)
+    pos = property(lambda self: self.buffers.pos)
+    feat_b = property(lambda self: self.buffers.feat_b)
+    feat_w = property(lambda self: self.buffers.feat_w)
 
     @property
     def diverged(self) -> bool:
-        return bool(self.state[5][I_DIVERGED])
-
-    @property
-    def active_features(self) -> int:
-        """k, the number of active features of the current state."""
-        return int(self.state[5][I_NORM])
+        return bool(self.state.diverged[0])
 
     def set_learning(self, on: bool) -> None:
-        self.state[5][I_LEARNING] = int(on and self.state[6][0] > 0 and not self.diverged)
+        self.state.learning[0] = on and self.state.alpha > 0 and not self.diverged
 
     def _call(self, first: bool, reward: float, screen: np.ndarray, avatar: tuple[int, int] | None) -> int:
         row, col = avatar if avatar is not None else (-1, -1)
-        return int(atari_step(first, float(reward), screen, row, col, self.ext, self.cache, self.state,
-                              self.hasher.params, self.shared, self.pos, self.feat_b, self.feat_w, self.feat_ids,
-                              self.cur_idx, self.cur_sgn, self.q, self.rng))
+        return int(atari_step(self.state, self.hasher.params, self.buffers, first, float(reward), screen, row, col,
+                              self.q, self.rng))
 
     def begin_episode(self, screen: np.ndarray, avatar: tuple[int, int] | None) -> int:
         return self._call(True, 0.0, screen, avatar)
@@ -288,7 +298,7 @@ class AtariAgent:
         return self._call(False, reward, screen, avatar)
 
     def end_episode(self, reward: float) -> None:
-        end_episode(self.state, float(reward), self.cur_idx, self.cur_sgn)
+        end_episode(self.state, float(reward))
 
 
 class _AtariEpisodes:
@@ -344,7 +354,7 @@ def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
     hasher = Hasher(config.hashing, config.m, config.resolved_hash_seed)
     agent = AtariAgent(len(actions), hasher, seed=derive_seed(config.seed, "agent"), layout=config.layout,
                        alpha=config.alpha, gamma=config.gamma, lambda_=config.lambda_, epsilon=config.epsilon,
-                       replacing=config.traces == "replacing")
+                       replacing=config.traces == "replacing", trace_threshold=config.trace_threshold)
     locator = AvatarLocator(ale, actions)
     sticky = settings["repeat_action_probability"] > 0
     frame_skip = settings["frame_skip"]

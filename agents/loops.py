@@ -4,6 +4,12 @@ all inside one numba call per chunk of episodes, so there is no per-step Python.
 The loop calls exactly the kernels of ``agents.sarsa`` and the dynamics of ``agents.dynamics`` that
 the generic gymnasium path uses, in the same order and with the same random stream, so the two paths
 give identical episodes for the same seeds (tested).
+
+Evaluation shortcut (exact): with learning off, an episode that drew nothing from the agent's random
+stream (epsilon = 0 and no tie broken at random) is a deterministic function of its start state and
+the weights, neither of which changed.  The following episodes with the same start state are then
+the same episode, so they are recorded as copies of it instead of being run (tested against running
+them all).  Any random draw, any learning, or a different start, and every episode runs.
 """
 
 from __future__ import annotations
@@ -12,7 +18,7 @@ import numba as nb
 import numpy as np
 
 from agents import dynamics
-from agents.sarsa import I_DIVERGED, begin_episode, end_episode, step
+from agents.sarsa import begin_episode, end_episode, step
 from features.tiles import tile_ids
 
 __all__ = ["MOUNTAIN_CAR", "ACROBOT", "run_episodes"]
@@ -41,6 +47,14 @@ def _observe(env, state, obs, fresh):
         dynamics.acrobot_observe(state, obs)
 
 
+@nb.njit(cache=True, inline="always")
+def _same_start(starts, a, b):
+    for d in range(starts.shape[1]):
+        if starts[a, d] != starts[b, d]:
+            return False
+    return True
+
+
 @nb.njit(cache=True)
 def run_episodes(
     env, nips, starts, max_episode_steps, step_budget,
@@ -55,51 +69,62 @@ def run_episodes(
       env: MOUNTAIN_CAR or ACROBOT.
       nips: Acrobot dynamics of Sutton 1996 (True) or the book's (False).
       starts: float64[n, state_dim] start states.
-      agent: the tuple from ``agents.sarsa.make_agent_state``.
-      hsh: the hash tuple from ``agents.sarsa.tabulate``.
+      agent: the ``agents.sarsa.AgentState``.
+      hsh: the ``agents.sarsa.Hashing``.
       tiles: the tuple ``TileCoder.kernel_args``.
       rng: uint64[1] agent random state.
       returns, lengths: float64[n] / int64[n] outputs.
     """
     low, high, inv_width, offsets, strides, bins = tiles
     k = offsets.shape[0]
-    n_actions = agent[5][3]
+    n_actions = agent.n_actions
     obs = np.zeros(low.shape[0], dtype=np.float64)
     ids = np.zeros(k, dtype=np.int64)
     idx = np.zeros((n_actions, k), dtype=np.int64)
     sgn = np.zeros((n_actions, k), dtype=np.float64)
     q = np.zeros(n_actions, dtype=np.float64)
-    cur_idx = np.zeros(k, dtype=np.int64)
-    cur_sgn = np.zeros(k, dtype=np.float64)
     state = np.zeros(starts.shape[1], dtype=np.float64)
+    n = starts.shape[0]
     total = 0
-    for ep in range(starts.shape[0]):
+    ep = 0
+    while ep < n:
         state[:] = starts[ep]
+        draws_before = rng[0]
+        learning_before = agent.learning[0]
         _observe(env, state, obs, True)
         tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
-        a = begin_episode(agent, hsh, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng)
+        a = begin_episode(agent, hsh, ids, k, idx, sgn, q, rng)
         ret = 0.0
         t = 0
+        cut = False  # stopped by the step budget: not a finished episode
         while True:
             terminated, r = _env_step(env, nips, state, a)
             ret += r
             t += 1
             if terminated:
-                end_episode(agent, r, cur_idx, cur_sgn)
+                end_episode(agent, r)
                 break
             _observe(env, state, obs, False)
             tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
-            a = step(agent, hsh, r, ids, k, idx, sgn, q, cur_idx, cur_sgn, rng)
-            if t >= max_episode_steps or agent[5][I_DIVERGED] != 0:
+            a = step(agent, hsh, r, ids, k, idx, sgn, q, rng)
+            if t >= max_episode_steps or agent.diverged[0]:
                 break
-            if step_budget >= 0 and total + t >= step_budget:
+            if 0 <= step_budget <= total + t:
+                cut = True
                 break
         total += t
-        if agent[5][I_DIVERGED] != 0 or (step_budget >= 0 and total >= step_budget and t < max_episode_steps
-                                          and not terminated):
+        if agent.diverged[0] or cut:
             return ep, total
         returns[ep] = ret
         lengths[ep] = t
-        if step_budget >= 0 and total >= step_budget:
-            return ep + 1, total
-    return starts.shape[0], total
+        ep += 1
+        if 0 <= step_budget <= total:
+            return ep, total
+        if not learning_before and rng[0] == draws_before and step_budget < 0:
+            # A deterministic episode under frozen weights: its repeats from the same start are copies.
+            while ep < n and _same_start(starts, ep, ep - 1):
+                returns[ep] = ret
+                lengths[ep] = t
+                total += t
+                ep += 1
+    return n, total

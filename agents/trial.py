@@ -85,7 +85,8 @@ def run_trial(config: TrialConfig, progress: Progress | None = None) -> TrialRes
     agent = SarsaAgent(
         spec.n_actions, hasher, coder.tilings, seed=derive_seed(config.seed, "agent"), layout=config.layout,
         alpha=config.alpha, gamma=config.gamma, lambda_=config.lambda_, epsilon=config.epsilon,
-        replacing=config.traces == "replacing", n_state_features=coder.n_features,
+        replacing=config.traces == "replacing", trace_threshold=config.trace_threshold,
+        n_state_features=coder.n_features,
     )
     env_seed = derive_seed(config.seed, "env")
     runner = _Compiled(spec, coder, agent, env_seed, config) if path == "compiled" else _Generic(

@@ -9,10 +9,11 @@ from features.hashing import METHODS, Hasher
 N_IDS = 40
 
 
-def _random_episodes(n_episodes: int, length: int, k: int, seed: int):
+def _random_episodes(n_episodes: int, length: int, k: int, seed: int, n_ids: int = N_IDS):
+    """Episodes of (state-feature ids, reward); with n_ids small, features recur many times per episode."""
     rng = np.random.default_rng(seed)
     return [
-        [(rng.choice(N_IDS, size=k, replace=False), float(rng.normal())) for _ in range(length)]
+        [(rng.choice(n_ids, size=k, replace=False), float(rng.normal())) for _ in range(length)]
         for _ in range(n_episodes)
     ]
 
@@ -28,52 +29,136 @@ def _dense_phi(hasher: Hasher, ids, a: int, n_actions: int, layout: str) -> tupl
     return phi, np.unique(buckets)
 
 
-def _dense_sarsa(episodes, actions, hasher, n_actions, layout, alpha, gamma, lam, replacing):
+def _dense_sarsa(episodes, actions, hasher, n_actions, layout, alpha, gamma, lam, replacing, threshold=0.0):
+    """Textbook eq. (2)/(5) over the whole table; returns theta and Q(s_t, a_t) before each update.
+
+    ``threshold`` > 0 is the opt-in cut-off: a decayed trace below it is dropped before phi~ is added.
+    """
     m = hasher.m
     theta = np.zeros(m * n_actions if layout == "per_action" else m)
+    qs = []
     for ep, acts in zip(episodes, actions, strict=True):
         e = np.zeros_like(theta)
         for t, ((ids, r), a) in enumerate(zip(ep, acts, strict=True)):
             phi, touched = _dense_phi(hasher, ids, a, n_actions, layout)
             q = theta @ phi
+            qs.append(q)
             if t + 1 < len(ep):
                 phi_next, _ = _dense_phi(hasher, ep[t + 1][0], acts[t + 1], n_actions, layout)
                 delta = r + gamma * theta @ phi_next - q
             else:
                 delta = r - q
             e *= gamma * lam
+            if threshold > 0:
+                e[np.abs(e) < threshold] = 0.0
             if replacing:
                 e[touched] = phi[touched]
             else:
                 e += phi
             theta += alpha / len(ids) * delta * e
-    return theta
+    return theta, np.asarray(qs)
+
+
+def _play(agent, episodes):
+    """Drive the agent along the episodes; returns its actions and its Q(s_t, a_t) at each step."""
+    actions, qs = [], []
+    for ep in episodes:
+        acts = [agent.begin_episode(ep[0][0])]
+        qs.append(agent.state.q_current[0])
+        for t in range(1, len(ep)):
+            acts.append(agent.step(ep[t - 1][1], ep[t][0]))
+            qs.append(agent.state.q_current[0])
+        agent.end_episode(ep[-1][1])
+        actions.append(acts)
+    return actions, np.asarray(qs)
+
+
+# Two (gamma, lambda) pairs: c = 0.76 moves the deferred update's origin every 30 steps; c = 0.9801 every 412.
+DECAYS = [(0.95, 0.8), (0.99, 0.99)]
+
+
+# Two feature regimes: 40 state features in a table of 7 (every bucket is touched nearly every step), and
+# 400 in 61 (a feature recurs every ~100 steps, after its trace has decayed far below a 0.01 cut-off).
+REGIMES = {"crowded": (40, 7), "sparse": (400, 61)}
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("layout", ["per_action", "shared"])
+@pytest.mark.parametrize("replacing", [False, True])
+@pytest.mark.parametrize("gamma,lam", DECAYS)
+@pytest.mark.parametrize("regime", REGIMES)
+def test_default_agent_is_exact_eq2_over_long_episodes(method, layout, replacing, gamma, lam, regime):
+    """No cut-off: the deferred O(k) update equals the dense textbook update, step by step, to 1e-9 in Q.
+
+    Episodes of 1,500 steps in which every feature recurs (15 to 150 times), so traces recur, collide,
+    and carry over many origin moves.
+    """
+    n_actions, k = 3, 4
+    n_ids, m_hashed = REGIMES[regime]
+    m = n_ids * (n_actions if layout == "shared" else 1) if method == "none" else m_hashed
+    hasher = Hasher(method, m, seed=5)
+    alpha = 0.05
+    kwargs = dict(seed=9, layout=layout, alpha=alpha, gamma=gamma, lambda_=lam, epsilon=0.3, replacing=replacing,
+                  n_state_features=n_ids)
+    agent = SarsaAgent(n_actions, hasher, k, **kwargs)
+    episodes = _random_episodes(2, 1500, k, seed=2, n_ids=n_ids)
+    actions, q_agent = _play(agent, episodes)
+    assert not agent.diverged
+    theta, q_dense = _dense_sarsa(episodes, actions, hasher, n_actions, layout, alpha, gamma, lam, replacing)
+    scale = np.abs(theta).max()
+    assert scale > 0.1  # the comparison is not between two zero vectors
+    np.testing.assert_allclose(q_agent, q_dense, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(agent.theta, theta, rtol=0, atol=1e-9 * scale)
+    if regime == "sparse" and gamma * lam < 0.9:
+        # There (0.76^100 = 1e-12) a 0.01 cut-off gives other numbers: this test can tell exact from approximate.
+        cut = SarsaAgent(n_actions, hasher, k, trace_threshold=0.01, **kwargs)
+        cut_actions, _ = _play(cut, episodes)
+        exact, _ = _dense_sarsa(episodes, cut_actions, hasher, n_actions, layout, alpha, gamma, lam, replacing)
+        assert np.abs(cut.theta - exact).max() > 1e-6 * scale
 
 
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("layout", ["per_action", "shared"])
 @pytest.mark.parametrize("replacing", [False, True])
 @pytest.mark.parametrize("tabulated", [False, True])
-def test_kernels_match_dense_sarsa_lambda(method, layout, replacing, tabulated):
+def test_opt_in_threshold_is_the_dense_cut_off(method, layout, replacing, tabulated):
     n_actions, k = 3, 4
     m = N_IDS * (n_actions if layout == "shared" else 1) if method == "none" else 7
     hasher = Hasher(method, m, seed=5)
     alpha, gamma, lam = 0.3, 0.95, 0.8
     agent = SarsaAgent(n_actions, hasher, k, seed=9, layout=layout, alpha=alpha, gamma=gamma, lambda_=lam,
-                       epsilon=0.3, replacing=replacing, trace_threshold=0.0,
+                       epsilon=0.3, replacing=replacing, trace_threshold=0.05,
                        n_state_features=N_IDS if tabulated else None)
-    assert (agent.hsh[1].size > 0) == tabulated
-    episodes = _random_episodes(4, 12, k, seed=2)
-    actions = []
-    for ep in episodes:
-        acts = [agent.begin_episode(ep[0][0])]
-        for t in range(1, len(ep)):
-            acts.append(agent.step(ep[t - 1][1], ep[t][0]))
-        agent.end_episode(ep[-1][1])
-        actions.append(acts)
-    expected = _dense_sarsa(episodes, actions, hasher, n_actions, layout, alpha, gamma, lam, replacing)
-    assert np.abs(expected).max() > 0.01  # the comparison is not between two zero vectors
+    assert (agent.hsh.buckets.size > 0) == tabulated
+    episodes = _random_episodes(4, 40, k, seed=2)
+    actions, q_agent = _play(agent, episodes)
+    expected, q_dense = _dense_sarsa(episodes, actions, hasher, n_actions, layout, alpha, gamma, lam, replacing,
+                                     threshold=0.05)
+    assert np.abs(expected).max() > 0.01
     np.testing.assert_allclose(agent.theta, expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(q_agent, q_dense, rtol=0, atol=1e-12)
+
+
+def test_exact_traces_stay_as_long_as_float64_can_hold_them():
+    """Without a cut-off every touched bucket keeps its trace until it underflows to 0 (c^n < 1e-308 or so)."""
+    k = 5
+    hasher = Hasher("tug_of_war", 100_000, 1)
+    agent = SarsaAgent(3, hasher, k, seed=0, alpha=0.01, gamma=1.0, lambda_=0.9, epsilon=0.1)
+    rng = np.random.default_rng(0)
+    agent.begin_episode(rng.choice(10**6, k, replace=False))
+    counts = []
+    for _ in range(12_000):
+        agent.step(-1.0, rng.choice(10**6, k, replace=False))
+        counts.append(agent.live_traces)
+    # 0.9^n underflows (below the smallest subnormal, 4.9e-324) after about 7,070 steps.
+    horizon = int(np.ceil(np.log(4.9e-324) / np.log(0.9)))
+    # After 2,000 steps all ~10,000 touched (bucket, action) pairs are alive, but for hash collisions
+    # (10,000 keys in 100,000 buckets: about 5% share a bucket).
+    assert 0.9 * k * 2001 <= counts[2000] <= k * 2001
+    assert max(counts) <= k * (horizon + 200)
+    assert counts[-1] < k * (horizon + 200) and counts[-1] > k * (horizon - 500)
+    agent.end_episode(-1.0)
+    assert agent.live_traces == 0
 
 
 def test_greedy_action_follows_q_and_ties_are_broken_at_random():
@@ -81,25 +166,9 @@ def test_greedy_action_follows_q_and_ties_are_broken_at_random():
     agent = SarsaAgent(4, hasher, 2, seed=1, alpha=0.5, gamma=1.0, lambda_=0.0, epsilon=0.0)
     picks = {agent.begin_episode(np.array([1, 2])) for _ in range(200)}
     assert picks == {0, 1, 2, 3}  # all-zero weights: every action ties
-    agent.theta[1 * 4 + 2] = 1.0  # feature 1, action 2
+    agent.state.base[1 * 4 + 2] = 1.0  # feature 1, action 2 (no traces live: base is theta)
     assert {agent.begin_episode(np.array([1, 2])) for _ in range(50)} == {2}
     np.testing.assert_array_equal(agent.q_values(np.array([1, 2])), [0.0, 0.0, 1.0, 0.0])
-
-
-def test_traces_stay_sparse_and_bounded():
-    """With gamma*lambda = 0.9 and threshold 0.01 a unit trace lives 44 steps (0.9^44 < 0.01), so about 44 k
-    traces are live.  A bucket hit twice holds at most ~2 and lives <= 51 steps, hence the bound 51 k."""
-    k = 5
-    hasher = Hasher("tug_of_war", 100_000, 1)
-    agent = SarsaAgent(3, hasher, k, seed=0, alpha=0.01, gamma=1.0, lambda_=0.9, epsilon=0.1)
-    rng = np.random.default_rng(0)
-    agent.begin_episode(rng.choice(10**6, k, replace=False))
-    most = 0
-    for _ in range(2000):
-        agent.step(-1.0, rng.choice(10**6, k, replace=False))
-        most = max(most, agent.live_traces)
-    assert 0 < most <= 51 * k
-    assert most >= 40 * k  # with fresh random features nearly every step adds k new traces
 
 
 def test_divergence_stops_learning_without_nans():

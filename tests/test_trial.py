@@ -76,11 +76,11 @@ def test_step_budget_stops_training_and_drops_the_cut_episode():
 
 def test_step_budget_is_exact_and_the_same_on_both_paths():
     """The budget stops both paths at exactly max_steps, and the episode it cuts is dropped by both."""
-    base = dict(hashing="tug_of_war", m=200, alpha=0.1, episodes=10_000, eval_episodes=0, max_steps=5000)
+    base = dict(hashing="tug_of_war", m=200, alpha=0.1, episodes=10_000, eval_episodes=0, max_steps=7000)
     runs = [run_trial(TrialConfig(**base, path=p)) for p in ("compiled", "generic")]
     for r in runs:
-        assert r.steps == 5000
-        assert r.episode_lengths.sum() < 5000
+        assert r.steps == 7000
+        assert 0 < r.episode_lengths.sum() < 7000
     np.testing.assert_array_equal(runs[0].episode_lengths, runs[1].episode_lengths)
     np.testing.assert_array_equal(runs[0].episode_returns, runs[1].episode_returns)
 
