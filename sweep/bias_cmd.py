@@ -1,7 +1,13 @@
 """``sweep bias``: Figure 1, the bias and MSE of hashed value estimates along one trajectory (Sec. 4.1).
 
     sweep bias --env MountainCar-v0 [--hash-functions 1000000] [--steps 1000] [--m 100] [--alpha 0.01]
-               [--out DIR] [--address ADDR] [--tracking-uri URI]
+               [--replay-alpha A] [--layout shared|per_action] [--out DIR] [--address ADDR] [--tracking-uri URI]
+
+Three hashed methods share each hash function h: standard, tug-of-war and dependent-sign hashing.
+``--layout shared`` (the default, eq. 3 read literally) hashes the action into the key of one table
+of m weights; ``per_action`` gives each action its own table of m (m x |A| weights).
+``--replay-alpha`` replays the trajectory generated at ``--alpha`` with another step size (the full
+vector and the hashed vectors alike), to change the scale of the values without changing the data.
 
 Hash functions run in chunks of ``agents.bias.CHUNK``. Without ``--address`` every chunk runs in this
 process on all cores (numba threads). With ``--address`` (or ``RAY_ADDRESS``) the chunks are Ray tasks
@@ -22,6 +28,7 @@ import numpy as np
 
 from agents.bias import BIAS_METHODS, CHUNK, Trajectory, full_vector_values, generate_trajectory, run_chunk
 from agents.config import ConfigError
+from features.hashing import METHOD_COLORS
 
 
 def add_parser(subparsers) -> None:
@@ -30,11 +37,15 @@ def add_parser(subparsers) -> None:
     p.add_argument("--env", default="MountainCar-v0", help="MountainCar-v0 or Acrobot-v1 (default: %(default)s)")
     p.add_argument("--hash-functions", type=int, default=1_000_000, help="random hash functions (default: %(default)s)")
     p.add_argument("--steps", type=int, default=1000, help="trajectory length (default: %(default)s)")
-    p.add_argument("--m", type=int, default=100, help="hash table size per action (default: %(default)s)")
+    p.add_argument("--m", type=int, default=100,
+                   help="hash table size: all the weights (shared) or per action (per_action) (default: %(default)s)")
     p.add_argument("--alpha", type=float, default=0.01, help="step size / active features (default: %(default)s)")
+    p.add_argument("--replay-alpha", type=float, default=None,
+                   help="replay the trajectory at this step size instead of --alpha (default: --alpha)")
     p.add_argument("--gamma", type=float, default=1.0, help="discount (default: %(default)s)")
     p.add_argument("--epsilon", type=float, default=0.1, help="exploration of the trajectory (default: %(default)s)")
-    p.add_argument("--layout", default="per_action", choices=("per_action", "shared"), help="(default: %(default)s)")
+    p.add_argument("--layout", default="shared", choices=("shared", "per_action"),
+                   help="one table of m weights, or one of m per action (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="seed of the trajectory and hash functions (default: 0)")
     p.add_argument("--out", default="out/bias", help="output directory (default: %(default)s)")
     p.add_argument("--address", default=os.environ.get("RAY_ADDRESS"), help="Ray cluster address (default: local)")
@@ -48,6 +59,7 @@ def _validate(args: argparse.Namespace) -> None:
         ("--steps", args.steps >= 1, "must be >= 1"),
         ("--m", args.m >= 1, "must be >= 1"),
         ("--alpha", args.alpha >= 0, "must be >= 0"),
+        ("--replay-alpha", args.replay_alpha is None or args.replay_alpha >= 0, "must be >= 0"),
         ("--gamma", 0 <= args.gamma <= 1, "must be in [0, 1]"),
         ("--epsilon", 0 <= args.epsilon <= 1, "must be in [0, 1]"),
         ("--env", args.env in ("MountainCar-v0", "Acrobot-v1"), "must be MountainCar-v0 or Acrobot-v1"),
@@ -58,11 +70,12 @@ def _validate(args: argparse.Namespace) -> None:
 
 
 def compute(traj: Trajectory, q_full: np.ndarray, args: argparse.Namespace, progress=None) -> np.ndarray:
-    """Sums [2 methods, 2, T] over all hash functions, chunk by chunk, locally or on Ray."""
+    """Sums [3 methods, 2, T] over all hash functions, chunk by chunk, locally or on Ray."""
     per_action = args.layout == "per_action"
+    alpha = _replay_alpha(args)
     n_chunks = (args.hash_functions + CHUNK - 1) // CHUNK
     chunks = [(c, min(CHUNK, args.hash_functions - c * CHUNK)) for c in range(n_chunks)]
-    total = np.zeros((2, 2, traj.steps))
+    total = np.zeros((len(BIAS_METHODS), 2, traj.steps))
     done = 0
     if args.address:
         import ray
@@ -71,7 +84,7 @@ def compute(traj: Trajectory, q_full: np.ndarray, args: argparse.Namespace, prog
             ray.init(address=args.address, log_to_driver=False)
         task = ray.remote(num_cpus=1)(_ray_chunk)
         traj_ref, q_ref = ray.put(traj), ray.put(q_full)
-        pending = {task.remote(traj_ref, args.seed, c, n, args.m, args.alpha, args.gamma, q_ref, per_action): n
+        pending = {task.remote(traj_ref, args.seed, c, n, args.m, alpha, args.gamma, q_ref, per_action): n
                    for c, n in chunks}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
@@ -81,11 +94,17 @@ def compute(traj: Trajectory, q_full: np.ndarray, args: argparse.Namespace, prog
                 progress(done, args.hash_functions)
         return total
     for c, n in chunks:
-        total += run_chunk(traj, args.seed, c, n, args.m, args.alpha, args.gamma, q_full, per_action)
+        total += run_chunk(traj, args.seed, c, n, args.m, alpha, args.gamma, q_full, per_action)
         done += n
         if progress:
             progress(done, args.hash_functions)
     return total
+
+
+def _replay_alpha(args: argparse.Namespace) -> float:
+    """The step size of the replays: ``--replay-alpha`` if given, else the trajectory's ``--alpha``."""
+    value = getattr(args, "replay_alpha", None)
+    return args.alpha if value is None else value
 
 
 def _ray_chunk(traj, seed, chunk, count, m, alpha, gamma, q_full, per_action):
@@ -113,8 +132,8 @@ def plot(frame, path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
-    styles = {"standard": dict(color="tab:red", label="standard hashing"),
-              "tug_of_war": dict(color="tab:blue", label="tug-of-war hashing")}
+    styles = {method: dict(color=METHOD_COLORS[method], label=f"{method.replace('_', '-')} hashing")
+              for method in BIAS_METHODS}
     for ax, col, label in zip(axes, ("bias", "mse"), ("|E[Q^ - Q]| (bias)", "E[(Q^ - Q)^2] (MSE)"), strict=True):
         for method, sub in frame.groupby("method"):
             sub = sub[sub[col] > 0]  # step 0 is exact (all weights zero), and log scale cannot show 0
@@ -153,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
                                    seed=args.seed)
     except ConfigError as err:
         args._parser.error(f"--{err.key}: {err.reason}")
-    q_full = full_vector_values(traj, args.alpha, args.gamma, args.layout == "per_action")
+    q_full = full_vector_values(traj, _replay_alpha(args), args.gamma, args.layout == "per_action")
 
     def progress(done: int, total: int) -> None:
         rate = done / max(time.perf_counter() - t0, 1e-9)
@@ -164,16 +183,21 @@ def run(args: argparse.Namespace) -> int:
     sys.stderr.write("\n")
     frame = to_frame(sums, args.hash_functions)
     frame.to_csv(out / "bias.csv", index=False)
-    title = (f"{args.env}: {args.steps} steps, m = {args.m}, alpha = {args.alpha}, "
+    memory = f"{args.m} weights in one table" if args.layout == "shared" else f"{args.m} weights per action"
+    replay = "" if args.replay_alpha is None else f", replayed at alpha = {args.replay_alpha}"
+    title = (f"{args.env}: {args.steps} steps, m = {args.m} ({memory}), alpha = {args.alpha}{replay}, "
              f"{args.hash_functions:,} hash functions")
     plot(frame, out / "bias.png", title)
     means = frame.groupby("method")[["bias", "mse"]].mean()
     summary = {
         "env": args.env, "hash_functions": args.hash_functions, "steps": args.steps, "m": args.m,
-        "alpha": args.alpha, "seconds": round(time.perf_counter() - t0, 2),
+        "layout": args.layout, "weights": args.m * (1 if args.layout == "shared" else traj.n_actions),
+        "alpha": args.alpha, "replay_alpha": _replay_alpha(args), "seconds": round(time.perf_counter() - t0, 2),
         "final_full_value": float(q_full[-1]),
         "mean_bias": means["bias"].to_dict(), "mean_mse": means["mse"].to_dict(),
         "bias_ratio_standard_over_tug_of_war": float(means.loc["standard", "bias"] / means.loc["tug_of_war", "bias"]),
+        "bias_ratio_standard_over_dependent_sign": float(means.loc["standard", "bias"]
+                                                         / means.loc["dependent_sign", "bias"]),
         "out": str(out),
     }
     if args.tracking_uri:
@@ -189,7 +213,8 @@ def _log_mlflow(args: argparse.Namespace, out: Path, summary: dict) -> None:
     mlflow.set_experiment("bias")
     with mlflow.start_run(run_name=f"bias-{args.env}"):
         mlflow.log_params({k: getattr(args, k) for k in ("env", "hash_functions", "steps", "m", "alpha", "gamma",
-                                                          "epsilon", "layout", "seed")})
+                                                          "epsilon", "layout", "seed")}
+                          | {"replay_alpha": summary["replay_alpha"]})
         mlflow.log_metrics({f"mean_bias_{k}": v for k, v in summary["mean_bias"].items()}
                            | {f"mean_mse_{k}": v for k, v in summary["mean_mse"].items()}
                            | {"bias_ratio": summary["bias_ratio_standard_over_tug_of_war"]})

@@ -1,4 +1,5 @@
-"""Figure 1's experiment: the full-vector replay is the agent's own, and tug-of-war's bias is far smaller."""
+"""Figure 1's experiment: the full-vector replay is the agent's own, each hashed replay is plain SARSA(0) on
+the library's h and xi, and tug-of-war's bias is far smaller."""
 
 import json
 import subprocess
@@ -9,6 +10,7 @@ import pandas as pd
 import pytest
 
 from agents.bias import BIAS_METHODS, chunk_params, full_vector_values, generate_trajectory, run_chunk
+from features.hashing import METHOD_CODES, buckets_array, signs_array, with_modulus
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +39,46 @@ def test_tug_of_war_bias_is_at_least_ten_times_smaller(mountain_car_trajectory):
     assert np.mean(tug[1:] <= 4.5 * se[1:] + 1e-15) > 0.95
 
 
+def _plain_sarsa0_errors(traj, params, m, method, per_action, alpha, gamma, q_full):
+    """Q^(s_t, a_t) - Q(s_t, a_t) of one hash function, by a dense SARSA(0) written from eq. (2) with lambda = 0."""
+    nA = traj.n_actions
+    theta = np.zeros(m * nA if per_action else m)
+
+    def features(t):
+        a = int(traj.actions[t])
+        keys = traj.ids[t] if per_action else traj.ids[t] * nA + a
+        b = buckets_array(METHOD_CODES["standard"], params, m, keys)
+        phi = np.zeros_like(theta)
+        np.add.at(phi, b * nA + a if per_action else b, signs_array(METHOD_CODES[method], params, keys))
+        return phi
+
+    k = traj.ids.shape[1]
+    out = np.empty(traj.steps)
+    for t in range(traj.steps):
+        phi = features(t)
+        q = theta @ phi
+        out[t] = q - q_full[t]
+        target = traj.rewards[t] + (0.0 if traj.terminal[t] else gamma * (theta @ features(t + 1)))
+        theta += alpha / k * (target - q) * phi
+    return out
+
+
+@pytest.mark.parametrize("per_action", [False, True])
+def test_each_method_replays_plain_sarsa0_on_its_own_signs(mountain_car_trajectory, per_action):
+    """One hash function (chunk 0, row 0): the kernel's per-step error of every method is a dense SARSA(0)'s."""
+    traj, m, alpha = mountain_car_trajectory, 20, 0.5  # a large step so the hashed values move far from 0
+    q = full_vector_values(traj, alpha, 1.0, per_action)
+    sums = run_chunk(traj, 0, 0, 1, m, alpha, 1.0, q, per_action)  # sums over a single function: its errors
+    params = with_modulus(chunk_params(0, 0, 1), m)[0]
+    for i, method in enumerate(BIAS_METHODS):
+        expected = _plain_sarsa0_errors(traj, params, m, method, per_action, alpha, 1.0, q)
+        # different summation order only: |Q| < 100 here, so 1e-9 is ~1e5 ulps of slack over 400 steps
+        np.testing.assert_allclose(sums[i, 0], expected, rtol=0, atol=1e-9, err_msg=method)
+        np.testing.assert_allclose(sums[i, 1], expected**2, rtol=1e-9, atol=1e-12, err_msg=method)
+    # the three sign rules differ, so the three error sequences do
+    assert len({tuple(np.round(sums[i, 0], 9)) for i in range(3)}) == 3
+
+
 def test_chunks_are_deterministic_and_distinct():
     a, b = chunk_params(0, 3, 100), chunk_params(0, 3, 100)
     assert np.array_equal(a, b) and not np.array_equal(a, chunk_params(0, 4, 100))
@@ -50,15 +92,37 @@ def test_cli_writes_csv_and_figure(tmp_path):
     assert p.returncode == 0, p.stderr
     frame = pd.read_csv(out / "bias.csv")
     assert list(frame.columns) == ["step", "method", "bias", "mse", "n"]
-    assert set(frame["method"]) == set(BIAS_METHODS) and len(frame) == 2 * 150 and (frame["n"] == 500).all()
+    assert set(frame["method"]) == set(BIAS_METHODS) and len(frame) == 3 * 150 and (frame["n"] == 500).all()
     assert (out / "bias.png").stat().st_size > 10_000
     summary = json.loads(p.stdout.strip().splitlines()[-1])
     assert summary["bias_ratio_standard_over_tug_of_war"] > 10
+    assert summary["layout"] == "shared" and summary["weights"] == 100  # the default: one table of m
 
 
-def test_cli_refuses_bad_arguments():
-    p = subprocess.run([sys.executable, "-m", "sweep.cli", "bias", "--m", "0"], capture_output=True, text=True)
-    assert p.returncode == 2 and "--m" in p.stderr
+def _bias_cli(tmp_path, name, *extra):
+    out = tmp_path / name
+    p = subprocess.run([sys.executable, "-m", "sweep.cli", "bias", "--hash-functions", "200", "--steps", "300",
+                        "--out", str(out), *extra], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout.strip().splitlines()[-1]), pd.read_csv(out / "bias.csv")
+
+
+def test_replay_alpha_replays_the_same_trajectory_at_another_step_size(tmp_path):
+    base, base_csv = _bias_cli(tmp_path, "base")
+    same, same_csv = _bias_cli(tmp_path, "same", "--replay-alpha", "0.01")
+    pd.testing.assert_frame_equal(base_csv, same_csv)  # --replay-alpha = --alpha changes nothing
+    other, _ = _bias_cli(tmp_path, "other", "--replay-alpha", "0.1")
+    # the trajectory is the one generated at alpha = 0.01, not a new one generated at 0.1
+    traj = generate_trajectory("MountainCar-v0", 300, alpha=0.01, epsilon=0.1, seed=0)
+    assert other["final_full_value"] == pytest.approx(full_vector_values(traj, 0.1, 1.0, False)[-1], abs=1e-12)
+    assert other["final_full_value"] != pytest.approx(base["final_full_value"], rel=0.01)
+    assert other["replay_alpha"] == 0.1 and base["replay_alpha"] == 0.01
+
+
+@pytest.mark.parametrize("flag,value", [("--m", "0"), ("--replay-alpha", "-1"), ("--layout", "per-action")])
+def test_cli_refuses_bad_arguments(flag, value):
+    p = subprocess.run([sys.executable, "-m", "sweep.cli", "bias", flag, value], capture_output=True, text=True)
+    assert p.returncode == 2 and flag in p.stderr
 
 
 def test_ray_chunks_give_the_same_sums_as_local_chunks(ray_local, mountain_car_trajectory):
