@@ -8,18 +8,94 @@ the sweep YAML and the MLflow params.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
 from features.hashing import METHODS
 
-__all__ = ["TrialConfig", "TrialResult", "ConfigError", "derive_seed", "TRACES", "LAYOUTS", "OUTCOMES"]
+__all__ = [
+    "TrialConfig", "TrialResult", "ConfigError", "Setting", "SETTINGS", "setting", "derive_seed", "is_atari",
+    "default_eval_episodes", "not_applicable", "table_weights", "TRACES", "LAYOUTS", "PROTOCOLS", "PATHS", "OUTCOMES",
+    "BYTES_PER_WEIGHT",
+]
 
 TRACES = ("accumulating", "replacing")
 LAYOUTS = ("per_action", "shared")
+PROTOCOLS = ("paper", "machado2018")
+"""Atari emulator protocols; ``agents.atari.PROTOCOLS`` holds each one's emulator settings."""
+PATHS = ("auto", "compiled", "generic")
 OUTCOMES = ("completed", "diverged", "failed")
+
+BYTES_PER_WEIGHT = 48
+"""Learner memory per table entry: the exact-trace agent keeps about 4 float64 and 2 int64 arrays of
+the table's size (weights, traces and their bookkeeping), 6 x 8 bytes.  Sweep files and ``sweep
+trial`` refuse a table whose m x actions x this exceeds the machine's memory before anything starts."""
+
+
+def is_atari(env_id: str) -> bool:
+    """True for the ALE's gymnasium ids (``ALE/<Game>-v5``), which run on the Atari learner."""
+    return env_id.startswith("ALE/")
+
+
+def default_eval_episodes(env_id: str) -> int:
+    """100, or 0 for Atari: the paper scores Atari agents on their last 500 training episodes."""
+    return 0 if is_atari(env_id) else 100
+
+
+def table_weights(hashing: str, m: int, layout: str, n_features: int, n_actions: int) -> int:
+    """The number of weights a trial's table holds (see ``TrialConfig.m``)."""
+    if hashing == "none":
+        return n_features * n_actions  # the full vector, whichever the layout
+    return m * n_actions if layout == "per_action" else m
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One trial setting, under each of its names: the single table the CLI, sweep files and MLflow use.
+
+    :param field: the ``TrialConfig`` field (``lambda_``).
+    :param key: the sweep-file key (``lambda``, ``features.tilings``, ``env.id``), or None for the
+        seeds, which a sweep derives from its own ``seed`` and each trial's key.
+    :param param: the MLflow param (``lambda``).
+    :param flag: the ``sweep trial`` flag (``--lambda``).
+    :param default: the field's default (``env_kwargs``: ``{}``).
+    :param type: the field's annotation, as written (``"int | None"``).
+    :param choices: the allowed values of a string setting, or None.
+    :param only: ``"tiles"`` or ``"atari"`` when only that feature kind's learner reads the setting;
+        the other kind refuses it rather than ignore it.
+    :param case: a ``cases:`` entry may pin it, and a pinned value is then part of the trial key.
+        Trial keys name such settings in ``SETTINGS`` order.
+    :param grid: a list at this key is a grid axis, and every trial key names it.
+    :param legacy: the value a stored run that lacks this param ran with (the setting did not exist
+        when it was recorded), for resume's comparison of old runs against a file; None when such a
+        run ran with today's default.
+    :param help: one line for ``--help``.
+    """
+
+    field: str
+    key: str | None
+    param: str
+    flag: str
+    default: Any
+    type: str
+    choices: tuple[str, ...] | None
+    only: str | None
+    case: bool
+    grid: bool
+    legacy: str | None
+    help: str
+
+
+def _setting(default: Any, *, key: Any = "", flag: str = "", choices: tuple[str, ...] | None = None,
+             only: str | None = None, case: bool = False, grid: bool = False, legacy: str | None = None,
+             factory: Any = None, help: str = "") -> Any:
+    """A dataclass field whose metadata names the setting everywhere (see ``Setting``)."""
+    meta = dict(key=key, flag=flag, choices=choices, only=only, case=case, grid=grid, legacy=legacy, help=help)
+    if factory is not None:
+        return field(default_factory=factory, metadata={"setting": meta})
+    return field(default=default, metadata={"setting": meta})
 
 
 class ConfigError(ValueError):
@@ -86,30 +162,37 @@ class TrialConfig:
     :param env_kwargs: extra keyword arguments for ``gymnasium.make`` (e.g. ``book_or_nips``).
     """
 
-    env_id: str = "MountainCar-v0"
-    hashing: str = "tug_of_war"
-    m: int = 1000
-    alpha: float = 0.5
-    lambda_: float = 0.9
-    gamma: float = 1.0
-    epsilon: float = 0.0
-    episodes: int = 500
-    eval_episodes: int = 100
-    seed: int = 0
-    hash_seed: int | None = None
-    tilings: int | None = None
-    bins: int | tuple[int, ...] | None = None
-    low: tuple[float, ...] | None = None
-    high: tuple[float, ...] | None = None
-    traces: str = "accumulating"
-    trace_threshold: float = 0.0
-    layout: str = "per_action"
-    max_episode_steps: int = 5000
-    max_steps: int | None = None
-    max_frames: int | None = None
-    protocol: str = "paper"
-    path: str = "auto"
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    env_id: str = _setting("MountainCar-v0", key="env.id", flag="--env", case=True, grid=True,
+                           help="a gymnasium id")
+    hashing: str = _setting("tug_of_war", choices=METHODS, case=True, grid=True, help="hash method")
+    m: int = _setting(1000, case=True, grid=True, help="hash table size (per action under layout per_action)")
+    alpha: float = _setting(0.5, case=True, grid=True, help="step size, divided by the active features")
+    lambda_: float = _setting(0.9, key="lambda", case=True, help="trace decay")
+    gamma: float = _setting(1.0, case=True, help="discount")
+    epsilon: float = _setting(0.0, case=True, help="exploration rate")
+    episodes: int = _setting(500, help="training episodes, at most")
+    eval_episodes: int = _setting(100, help="evaluation episodes with alpha = 0 (0 for Atari, scored on training)")
+    seed: int = _setting(0, key=None, help="trial seed")
+    hash_seed: int | None = _setting(None, key=None, help="hash seed (default: derived from the seed)")
+    tilings: int | None = _setting(None, key="features.tilings", only="tiles", help="tilings (default: per env)")
+    bins: int | tuple[int, ...] | None = _setting(
+        None, key="features.bins", only="tiles", help="tiles per dimension, N or N1,N2,... (default: per env)")
+    low: tuple[float, ...] | None = _setting(None, key="features.low", only="tiles", help="tile lower bounds")
+    high: tuple[float, ...] | None = _setting(None, key="features.high", only="tiles", help="tile upper bounds")
+    traces: str = _setting("accumulating", choices=TRACES, case=True, help="eligibility traces")
+    # legacy: runs recorded before this setting existed dropped traces below 0.01 (the old learner).
+    trace_threshold: float = _setting(
+        0.0, case=True, legacy="0.01",
+        help="drop traces below this magnitude (0: exact traces; 0.01 reproduces results before the exact learner)")
+    layout: str = _setting("per_action", choices=LAYOUTS, case=True, help="action layout")
+    max_episode_steps: int = _setting(5000, key="env.max_episode_steps", only="tiles", help="episode cap")
+    max_steps: int | None = _setting(None, only="tiles", help="budget of training agent steps")
+    max_frames: int | None = _setting(None, only="atari", help="budget of training emulator frames (5 per step)")
+    protocol: str = _setting("paper", choices=PROTOCOLS, only="atari", help="Atari emulator protocol")
+    path: str = _setting("auto", choices=PATHS, help="which episode loop runs the trial")
+    env_kwargs: dict[str, Any] = _setting(
+        None, key="env.kwargs", flag="--env-kwarg", only="tiles", factory=dict,
+        help="extra keyword arguments for gymnasium.make, KEY=VALUE (repeatable)")
 
     def __post_init__(self) -> None:
         self.validate()
@@ -153,10 +236,10 @@ class TrialConfig:
             _check_int("max_steps", self.max_steps, 1)
         if self.max_frames is not None:
             _check_int("max_frames", self.max_frames, 1)
-        if self.protocol not in ("paper", "machado2018"):
-            raise ConfigError("protocol", f"must be paper or machado2018; got {self.protocol!r}")
-        if self.path not in ("auto", "compiled", "generic"):
-            raise ConfigError("path", f"must be auto, compiled or generic; got {self.path!r}")
+        if self.protocol not in PROTOCOLS:
+            raise ConfigError("protocol", f"must be one of {', '.join(PROTOCOLS)}; got {self.protocol!r}")
+        if self.path not in PATHS:
+            raise ConfigError("path", f"must be one of {', '.join(PATHS)}; got {self.path!r}")
 
     @property
     def resolved_hash_seed(self) -> int:
@@ -167,6 +250,59 @@ class TrialConfig:
         d = asdict(self)
         d["hash_seed"] = self.resolved_hash_seed
         return d
+
+
+def _settings() -> tuple[Setting, ...]:
+    out = []
+    for f in fields(TrialConfig):
+        meta = f.metadata["setting"]
+        name = f.name.rstrip("_")  # lambda_ is lambda everywhere outside Python
+        key = name if meta["key"] == "" else meta["key"]
+        default = f.default_factory() if f.default_factory is not MISSING else f.default
+        out.append(Setting(
+            field=f.name, key=key, param=name, flag=meta["flag"] or "--" + name.replace("_", "-"), default=default,
+            type=str(f.type), choices=meta["choices"], only=meta["only"], case=meta["case"], grid=meta["grid"],
+            legacy=meta["legacy"], help=meta["help"],
+        ))
+    return tuple(out)
+
+
+SETTINGS = _settings()
+"""Every ``TrialConfig`` setting, in field order, with its sweep-file key, MLflow param and CLI flag."""
+
+_BY_FIELD = {s.field: s for s in SETTINGS}
+
+
+def setting(field_name: str) -> Setting:
+    """The ``Setting`` of a ``TrialConfig`` field (``ConfigError.key`` names fields)."""
+    return _BY_FIELD[field_name]
+
+
+_TILE_FEATURES_WHY = "kind atari takes no other feature settings (its features are fixed, Sec. 4.2.2)"
+_WHY_NOT_ATARI = {
+    "tilings": _TILE_FEATURES_WHY,
+    "bins": _TILE_FEATURES_WHY,
+    "low": _TILE_FEATURES_WHY,
+    "high": _TILE_FEATURES_WHY,
+    "max_episode_steps": "does not apply to Atari: the ALE ends every Atari episode at 18,000 frames under both "
+                         "protocols",
+    "env_kwargs": "does not apply to Atari: the Atari learner drives the ALE directly (agents.atari.make_ale); "
+                  "use protocol",
+    "max_steps": "does not apply to Atari: the Atari budget is max_frames (emulator frames, 5 per agent step)",
+}
+
+
+def not_applicable(field_name: str, atari: bool) -> str | None:
+    """Why a setting given for a trial does not apply to it (its learner would ignore it), or None if it does.
+
+    Settings are refused rather than silently ignored: ``SETTINGS``' ``only`` says which learner reads each.
+    """
+    only = _BY_FIELD[field_name].only
+    if only == "tiles" and atari:
+        return _WHY_NOT_ATARI.get(field_name, "does not apply to Atari")
+    if only == "atari" and not atari:
+        return "applies to Atari games only (features.kind: atari)"
+    return None
 
 
 def _check_int(key: str, value: Any, lo: int) -> None:

@@ -30,10 +30,30 @@ def load_spec_or_fail(path: str):
         raise UsageError(f"{path}: {err.key}: {err.reason}") from None
 
 
-def tracking_uri_or_fail(given: str | None) -> str:
-    """``sweep.tracking.resolve_tracking_uri(given)``, with its TrackingError turned into a UsageError."""
+def add_tracking_uri(parser: argparse.ArgumentParser, store_required: bool = True) -> None:
+    """The ``--tracking-uri`` option, the same for every command that reads or writes MLflow.
+
+    ``store_required=False`` (``sweep bias``): with neither the flag nor ``MLFLOW_TRACKING_URI``,
+    nothing is logged.  Resolve the value with ``tracking_uri_or_fail``.
+    """
+    fallback = "sqlite:///mlflow.db here" if store_required else "log nothing"
+    parser.add_argument(
+        "--tracking-uri",
+        default=None,
+        metavar="URI",
+        help=f"MLflow tracking URI: sqlite:///PATH or http://HOST:PORT (default: MLFLOW_TRACKING_URI, else {fallback})",
+    )
+
+
+def tracking_uri_or_fail(given: str | None, store_required: bool = True) -> str | None:
+    """``sweep.tracking.resolve_tracking_uri(given)``, with its TrackingError turned into a UsageError.
+
+    With ``store_required=False``, None when neither ``given`` nor ``MLFLOW_TRACKING_URI`` names a store.
+    """
     from sweep.tracking import TrackingError, resolve_tracking_uri
 
+    if not store_required and not (given or os.environ.get("MLFLOW_TRACKING_URI")):
+        return None
     try:
         return resolve_tracking_uri(given)
     except TrackingError as err:

@@ -39,7 +39,15 @@ from typing import Any
 
 import yaml
 
-from agents.config import ConfigError, TrialConfig, derive_seed
+from agents.config import (
+    SETTINGS,
+    ConfigError,
+    TrialConfig,
+    default_eval_episodes,
+    derive_seed,
+    is_atari,
+    not_applicable,
+)
 
 __all__ = [
     "SpecError",
@@ -54,56 +62,36 @@ __all__ = [
     "DEFAULT_MAX_RETRIES",
 ]
 
-GRID_KEYS = ("env.id", "hashing", "m", "alpha")
+# Every name below derives from the one table of settings, ``agents.config.SETTINGS``.
+_SWEEP_SETTINGS = tuple(s for s in SETTINGS if s.key is not None)
+
+GRID_KEYS = tuple(s.key for s in _SWEEP_SETTINGS if s.grid)
 """The keys at which a list is a grid axis; every trial key names all four."""
 
-CASE_KEYS = ("env.id", "hashing", "m", "alpha", "lambda", "gamma", "epsilon", "traces", "layout")
-"""The settings one entry of ``cases:`` may pin (``env.id`` is written ``env: {id: ...}``)."""
+CASE_KEYS = tuple(s.key for s in _SWEEP_SETTINGS if s.case)
+"""The settings one entry of ``cases:`` may pin (``env.id`` is written ``env: {id: ...}``), in the
+order a trial key names them.  A key names the grid keys and the settings its case pins, so a
+setting added here changes no existing trial's key."""
 
 FEATURE_KINDS = ("tiles", "atari")
 """``tiles``: tile coding of an observation vector; ``atari``: colour patterns of an ``ALE/...`` screen."""
 
 # Settings that only one feature kind's learner reads; the other kind refuses them.
-_TILES_ONLY = ("env.max_episode_steps", "env.kwargs", "max_steps")
-_ATARI_ONLY = ("max_frames", "protocol")
-_ATARI_EVAL_EPISODES = 0  # the paper scores Atari agents on training (Sec. 4.2.2); no evaluation phase
+_TILES_ONLY = tuple(s.key for s in _SWEEP_SETTINGS if s.only == "tiles")
+_ATARI_ONLY = tuple(s.key for s in _SWEEP_SETTINGS if s.only == "atari")
 DEFAULT_MAX_RETRIES = 3
 
-# YAML key -> TrialConfig field, for the per-trial settings.
-_FIELDS = {
-    "env.id": "env_id",
-    "env.max_episode_steps": "max_episode_steps",
-    "env.kwargs": "env_kwargs",
-    "features.tilings": "tilings",
-    "features.bins": "bins",
-    "features.low": "low",
-    "features.high": "high",
-    "hashing": "hashing",
-    "m": "m",
-    "alpha": "alpha",
-    "lambda": "lambda_",
-    "gamma": "gamma",
-    "epsilon": "epsilon",
-    "episodes": "episodes",
-    "eval_episodes": "eval_episodes",
-    "traces": "traces",
-    "layout": "layout",
-    "max_steps": "max_steps",
-    "max_frames": "max_frames",
-    "protocol": "protocol",
-    "path": "path",
-}
+# YAML key -> TrialConfig field, for the per-trial settings, and back.
+_FIELDS = {s.key: s.field for s in _SWEEP_SETTINGS}
 _YAML_KEY = {field: key for key, field in _FIELDS.items()}
-
-_ENV_KEYS = ("id", "max_episode_steps", "kwargs")
-_FEATURE_KEYS = ("kind", "tilings", "bins", "low", "high")
+_STRING_KEYS = tuple(s.key for s in _SWEEP_SETTINGS if s.choices is not None or s.field == "path")
+_ENV_KEYS = tuple(k.split(".", 1)[1] for k in _FIELDS if k.startswith("env."))
+_FEATURE_KEYS = ("kind",) + tuple(k.split(".", 1)[1] for k in _FIELDS if k.startswith("features."))
 _SWEEP_KEYS = ("name", "description", "seed", "trials", "max_retries", "episode_metrics_every", "cases")
 _FLAT_KEYS = tuple(k for k in _FIELDS if "." not in k)
 TOP_KEYS = _SWEEP_KEYS + ("env", "features") + _FLAT_KEYS
 """Every key a sweep file may have at its top level."""
 
-# Order of the settings inside a trial key: the grid keys, then any other key a case pins.
-_KEY_ORDER = ("env.id", "hashing", "m", "alpha", "lambda", "gamma", "epsilon", "traces", "layout")
 _KEY_NAME = {"env.id": "env_id"}
 
 
@@ -367,8 +355,8 @@ class _Parser:
         if "env.id" in self.fixed:
             ids.append(self.fixed["env.id"])
         ids += [case["env.id"] for case in cases if "env.id" in case]
-        atari = [(v, o) for v, o in ids if v.startswith("ALE/")]
-        other = [(v, o) for v, o in ids if not v.startswith("ALE/")]
+        atari = [(v, o) for v, o in ids if is_atari(v)]
+        other = [(v, o) for v, o in ids if not is_atari(v)]
         if given is None:
             if atari and other:
                 raise SpecError(
@@ -394,26 +382,13 @@ class _Parser:
                 f"tiles (tile coding of an observation vector) cannot be used with the Atari game {v} ({o}): "
                 "use kind: atari, or leave features out",
             )
-        if kind == "atari":
-            for key in ("features.tilings", "features.bins", "features.low", "features.high"):
-                if key in self.fixed:
-                    raise SpecError(
-                        key, "kind atari takes no other feature settings (its features are fixed, Sec. 4.2.2)"
-                    )
-            why = {
-                "env.max_episode_steps": "the ALE ends every Atari episode at 18,000 frames under both protocols",
-                "env.kwargs": "the Atari learner drives the ALE directly (agents.atari.make_ale); use protocol",
-                "max_steps": "the Atari budget is max_frames (emulator frames, 5 per agent step)",
-            }
-            for key in _TILES_ONLY:
-                if key in self.fixed and self.fixed[key][0] != {}:
-                    raise SpecError(key, f"does not apply to Atari: {why[key]}")
-            if "eval_episodes" not in self.fixed:
-                self.fixed["eval_episodes"] = (_ATARI_EVAL_EPISODES, "eval_episodes")
-        else:
-            for key in _ATARI_ONLY:
-                if key in self.fixed:
-                    raise SpecError(key, "applies to Atari games only (features.kind: atari)")
+        atari_kind = kind == "atari"
+        for key in _TILES_ONLY if atari_kind else _ATARI_ONLY:
+            # env.kwargs: {} (or left empty) asks for nothing, so Atari files may carry it.
+            if key in self.fixed and self.fixed[key][0] != {}:
+                raise SpecError(key, not_applicable(_FIELDS[key], atari_kind) or "")
+        if atari_kind and "eval_episodes" not in self.fixed:
+            self.fixed["eval_episodes"] = (default_eval_episodes(atari[0][0]), "eval_episodes")
         return kind
 
     def _setting(self, key: str, value: Any) -> None:
@@ -464,7 +439,7 @@ class _Parser:
                 v = tuple(v)
         elif key in ("features.low", "features.high"):
             v = None if v is None else _numbers(origin, v)
-        elif key in ("hashing", "traces", "layout", "path") and not isinstance(v, str):
+        elif key in _STRING_KEYS and not isinstance(v, str):
             raise SpecError(origin, f"must be a string; got {v!r}")
         return v
 
@@ -506,7 +481,7 @@ class _Parser:
                 cell = {k: v for k, v in self.fixed.items()}
                 cell.update(zip(axes, combo, strict=True))
                 cell.update(case)
-                named = [k for k in _KEY_ORDER if k in GRID_KEYS or k in case]
+                named = [k for k in CASE_KEYS if k in GRID_KEYS or k in case]
                 cell_key = ",".join(f"{_KEY_NAME.get(k, k)}={_fmt(cell[k][0])}" for k in named)
                 if cell_key in seen:
                     where = f"cases[{ci}]" if case else "cases"

@@ -46,7 +46,7 @@ from mlflow import MlflowClient
 from mlflow.entities import Metric, Param, Run, RunStatus, RunTag, ViewType
 from mlflow.exceptions import MlflowException
 
-from agents.config import TrialConfig, TrialResult
+from agents.config import SETTINGS, TrialConfig, TrialResult, setting
 from sweep.spec import SweepSpec, Trial
 
 __all__ = [
@@ -57,6 +57,7 @@ __all__ = [
     "browse_hint",
     "slug",
     "trial_params",
+    "LEGACY_PARAMS",
     "package_version",
     "retrying",
     "TAG_NAME",
@@ -205,35 +206,30 @@ def _param(v: Any) -> str:
 
 
 def trial_params(config: TrialConfig, feature_kind: str = "tiles") -> dict[str, str]:
-    """The MLflow params of a trial: YAML names (``lambda``, not ``lambda_``), values as strings."""
-    c = config
-    return {
-        "env_id": c.env_id,
-        "hashing": c.hashing,
-        "m": _param(c.m),
-        "alpha": _param(float(c.alpha)),
-        "lambda": _param(float(c.lambda_)),
-        "gamma": _param(float(c.gamma)),
-        "epsilon": _param(float(c.epsilon)),
-        "episodes": _param(c.episodes),
-        "eval_episodes": _param(c.eval_episodes),
-        "seed": _param(c.seed),
-        "hash_seed": _param(c.resolved_hash_seed),
-        "features": feature_kind,
-        "tilings": _param(c.tilings),
-        "bins": _param(c.bins),
-        "low": _param(c.low),
-        "high": _param(c.high),
-        "traces": c.traces,
-        "layout": c.layout,
-        "max_episode_steps": _param(c.max_episode_steps),
-        "max_steps": _param(c.max_steps),
-        "max_frames": _param(getattr(c, "max_frames", None)),
-        "protocol": str(getattr(c, "protocol", "")),
-        "path": c.path,
-        "env_kwargs": _param(dict(c.env_kwargs)),
-        "version": package_version(),
-    }
+    """The MLflow params of a trial: one per ``agents.config.SETTINGS`` entry, under its param name
+    (``lambda``, not ``lambda_``), plus ``features`` (the kind) and ``version``; values as strings.
+
+    Real-valued settings are logged as floats (``alpha: 1`` is ``1.0``), so that the param does not
+    depend on how the file spelled the number.
+    """
+    out = {}
+    for s in SETTINGS:
+        v = config.resolved_hash_seed if s.field == "hash_seed" else getattr(config, s.field)
+        if s.type == "float":
+            v = float(v)
+        elif s.type.startswith("dict"):
+            v = dict(v)
+        out[s.param] = _param(v)
+    out["features"] = feature_kind
+    out["version"] = package_version()
+    return out
+
+
+LEGACY_PARAMS = {s.param: s.legacy for s in SETTINGS if s.legacy is not None}
+"""param -> the value a stored run that lacks the param ran with (it was recorded before the setting
+existed): ``trace_threshold`` is ``0.01``, the cut-off of the learner before exact traces.  Reads of
+trial runs (``Tracking.trial_runs``) fill these in, so that resume compares an old run's real setting
+with the file's; the report should fill missing params from here before ``trial_params(TrialConfig())``."""
 
 
 def result_metrics(result: TrialResult) -> dict[str, float]:
@@ -267,8 +263,7 @@ def curve_csv(result: TrialResult) -> str:
 
 
 def config_document(spec_name: str, trial: Trial, feature_kind: str, attempt: int) -> dict[str, Any]:
-    d = trial.config.to_dict()
-    d["lambda"] = d.pop("lambda_")
+    d = {setting(k).param: v for k, v in trial.config.to_dict().items()}
     return {
         "sweep": spec_name,
         "trial_key": trial.key,
@@ -384,6 +379,10 @@ class Tracking:
         runs = self.search(experiment_id, f"tags.`{TAG_ROLE}` = 'parent'", order_by=["attributes.start_time ASC"])
         return runs[0].info.run_id if runs else None
 
+    def log_artifact(self, run_id: str, path: str, artifact_path: str | None = None) -> None:
+        """Log the local file ``path`` on run ``run_id`` (under ``artifact_path``), with retries."""
+        self._call("log_artifact", run_id, path, artifact_path)
+
     def end_parent(self, run_id: str, status: str, metrics: dict[str, float]) -> None:
         ts = _now_ms()
         self._call("log_batch", run_id, metrics=[Metric(k, float(v), ts, 0) for k, v in metrics.items()])
@@ -411,11 +410,20 @@ class Tracking:
                 return out
 
     def trial_runs(self, experiment_id: str, key: str | None = None) -> list[Run]:
-        """Every trial run of the experiment (or of one trial key), oldest first."""
+        """Every trial run of the experiment (or of one trial key), oldest first.
+
+        A param that a run lacks because it was recorded before the setting existed is filled in
+        with the value it ran with (``LEGACY_PARAMS``), so that resume's comparison is honest.
+        """
         f = f"tags.`{TAG_ROLE}` = 'trial'"
         if key is not None:
             f += f" and tags.`{TAG_KEY}` = '{_quote(key)}'"
-        return self.search(experiment_id, f, order_by=["attributes.start_time ASC"])
+        runs = self.search(experiment_id, f, order_by=["attributes.start_time ASC"])
+        for run in runs:
+            if run.data.params:  # a run recorded before a setting existed ran with its legacy value
+                for k, v in LEGACY_PARAMS.items():
+                    run.data.params.setdefault(k, v)
+        return runs
 
     def mark_lost(self, runs: Iterable[Run], reason: str, status: str = "FAILED") -> int:
         """Terminate runs a lost attempt left RUNNING; they are never counted as results."""

@@ -7,15 +7,15 @@ import json
 import sys
 import time
 
-from agents.config import LAYOUTS, TRACES, ConfigError, TrialConfig
-from features.hashing import METHODS
+from agents.config import SETTINGS, ConfigError, TrialConfig, default_eval_episodes, is_atari, not_applicable, setting
 
-# TrialConfig field -> the flag a user typed, so errors name what the user wrote.
-FLAGS = {
-    "env_id": "--env", "lambda_": "--lambda", "eval_episodes": "--eval-episodes", "hash_seed": "--hash-seed",
-    "max_episode_steps": "--max-episode-steps", "max_steps": "--max-steps", "env_kwargs": "--env-kwarg",
-    "max_frames": "--max-frames",
-}
+
+def flag(field_name: str) -> str:
+    """The flag a user typed for a ``TrialConfig`` field, so that errors name what the user wrote."""
+    try:
+        return setting(field_name).flag
+    except KeyError:
+        return "--" + field_name.replace("_", "-")
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -43,55 +43,53 @@ def _kwarg(text: str) -> tuple[str, object]:
         return key, value
 
 
+# How ``sweep trial`` reads each kind of setting from text, by the field's annotation.
+def _parse_kinds() -> dict[str, object]:
+    return {
+        "str": str, "int": int, "int | None": int, "float": float,
+        "int | tuple[int, ...] | None": _ints, "tuple[float, ...] | None": _floats, "dict[str, Any]": _kwarg,
+    }
+
+
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "trial", help="run one trial locally (no Ray, no MLflow)",
         description="Train hashed linear SARSA(lambda) on one environment, then evaluate with alpha = 0.",
     )
-    p.add_argument("--env", default="MountainCar-v0", help="gymnasium id (default: %(default)s)")
-    p.add_argument("--hashing", default="tug_of_war", choices=METHODS, help="hash method (default: %(default)s)")
-    p.add_argument("--m", type=int, default=1000, help="hash table size per action table (default: %(default)s)")
-    p.add_argument("--alpha", type=float, default=0.5, help="step size / active features (default: %(default)s)")
-    p.add_argument("--lambda", dest="lambda_", type=float, default=0.9, help="trace decay (default: %(default)s)")
-    p.add_argument("--gamma", type=float, default=1.0, help="discount (default: %(default)s)")
-    p.add_argument("--epsilon", type=float, default=0.0, help="exploration rate (default: %(default)s)")
-    p.add_argument("--episodes", type=int, default=500, help="training episodes, at most (default: %(default)s)")
-    p.add_argument("--eval-episodes", type=int, default=None,
-                   help="evaluation episodes with alpha = 0 (default: 100; 0 for Atari, scored on training)")
-    p.add_argument("--seed", type=int, default=0, help="trial seed (default: %(default)s)")
-    p.add_argument("--hash-seed", type=int, default=None, help="hash seed (default: derived from --seed)")
-    p.add_argument("--tilings", type=int, default=None, help="tilings (default: per environment)")
-    p.add_argument("--bins", type=_ints, default=None, help="tiles per dimension, N or N1,N2,... (default: per env)")
-    p.add_argument("--low", type=_floats, default=None, help="tile lower bounds L1,L2,...")
-    p.add_argument("--high", type=_floats, default=None, help="tile upper bounds H1,H2,...")
-    p.add_argument("--traces", default="accumulating", choices=TRACES, help="eligibility traces (default: %(default)s)")
-    p.add_argument("--layout", default="per_action", choices=LAYOUTS, help="action layout (default: %(default)s)")
-    p.add_argument("--max-episode-steps", type=int, default=5000, help="episode cap (default: %(default)s)")
-    p.add_argument("--max-steps", type=int, default=None, help="budget of training agent steps")
-    p.add_argument("--max-frames", type=int, default=None, help="budget of training emulator frames (Atari)")
-    p.add_argument("--protocol", default="paper", choices=("paper", "machado2018"),
-                   help="Atari protocol (default: %(default)s)")
-    p.add_argument("--path", default="auto", choices=("auto", "compiled", "generic"), help="(default: %(default)s)")
-    p.add_argument("--env-kwarg", action="append", type=_kwarg, default=[], metavar="KEY=VALUE",
-                   help="extra environment setting, e.g. book_or_nips=book (repeatable)")
+    kinds = _parse_kinds()
+    for s in SETTINGS:
+        extra: dict[str, object] = {}
+        if s.type == "dict[str, Any]":
+            extra = dict(action="append", metavar="KEY=VALUE")
+        elif s.choices is not None:
+            extra = dict(choices=s.choices)
+        elif s.type.startswith(("tuple", "int | tuple")):
+            extra = dict(metavar="V1,V2,..." if s.type.startswith("tuple") else "N or N1,N2,...")
+        else:
+            extra = dict(metavar=s.param.upper())
+        shown = "" if s.default is None or s.type == "dict[str, Any]" or s.field == "eval_episodes" else (
+            f" (default: {s.default})")
+        where = {"tiles": " [not Atari]", "atari": " [Atari only]"}.get(s.only or "", "")
+        # SUPPRESS: only the flags the user gave reach the namespace, so that a setting that does
+        # not apply to the environment is refused when given, and otherwise TrialConfig's default holds.
+        p.add_argument(s.flag, dest=s.field, type=kinds[s.type], default=argparse.SUPPRESS,
+                       help=s.help.replace("%", "%%") + shown + where, **extra)
     p.add_argument("--json", action="store_true", help="print one JSON summary as the last line")
     p.set_defaults(func=run, _parser=p)
 
 
 def config_from_args(args: argparse.Namespace) -> TrialConfig:
-    return TrialConfig(
-        env_id=args.env, hashing=args.hashing, m=args.m, alpha=args.alpha, lambda_=args.lambda_, gamma=args.gamma,
-        epsilon=args.epsilon, episodes=args.episodes, eval_episodes=_eval_episodes(args), seed=args.seed,
-        hash_seed=args.hash_seed, tilings=args.tilings, bins=args.bins, low=args.low, high=args.high,
-        traces=args.traces, layout=args.layout, max_episode_steps=args.max_episode_steps, max_steps=args.max_steps,
-        max_frames=args.max_frames, protocol=args.protocol, path=args.path, env_kwargs=dict(args.env_kwarg),
-    )
-
-
-def _eval_episodes(args: argparse.Namespace) -> int:
-    if args.eval_episodes is not None:
-        return args.eval_episodes
-    return 0 if args.env.startswith("ALE/") else 100
+    """The TrialConfig of the flags given; raises ConfigError naming a flag that does not apply."""
+    given = {s.field: getattr(args, s.field) for s in SETTINGS if hasattr(args, s.field)}
+    env_id = given.get("env_id", setting("env_id").default)
+    for name in given:
+        why = not_applicable(name, is_atari(env_id))
+        if why is not None:
+            raise ConfigError(name, f"{why} ({env_id})")
+    if "env_kwargs" in given:
+        given["env_kwargs"] = dict(given["env_kwargs"])
+    given.setdefault("eval_episodes", default_eval_episodes(env_id))
+    return TrialConfig(**given)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -101,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         config = config_from_args(args)
         validate(config)
     except ConfigError as err:
-        args._parser.error(f"{FLAGS.get(err.key, '--' + err.key.replace('_', '-'))}: {err.reason}")
+        args._parser.error(f"{flag(err.key)}: {err.reason}")
     bar = None if args.json else _Bar(sys.stderr)
     result = run_trial(config, progress=bar)
     if bar is not None:

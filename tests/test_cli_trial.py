@@ -49,3 +49,36 @@ def test_bad_arguments_exit_2_with_one_line_naming_the_argument(args, flag):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and flag in lines[0], p.stderr
     assert p.stdout == ""
+
+
+def _config(*args: str):
+    from sweep.cli import build_parser
+    from sweep.trial_cmd import config_from_args
+
+    return config_from_args(build_parser().parse_args(["trial", *args]))
+
+
+def test_flags_set_the_trial_config_and_leave_the_rest_at_its_defaults():
+    from agents.config import TrialConfig
+
+    c = _config("--lambda", "0.5", "--trace-threshold", "0.01", "--env-kwarg", "book_or_nips=book", "--env",
+                "Acrobot-v1")
+    assert (c.lambda_, c.trace_threshold, c.env_kwargs, c.env_id) == (0.5, 0.01, {"book_or_nips": "book"}, "Acrobot-v1")
+    assert _config() == TrialConfig()
+    assert _config("--env", "ALE/Pong-v5").eval_episodes == 0
+
+
+@pytest.mark.parametrize(
+    "args,flag",
+    [
+        (["--env", "ALE/Pong-v5", "--tilings", "4"], "--tilings"),
+        (["--env", "ALE/Pong-v5", "--max-episode-steps", "100"], "--max-episode-steps"),
+        (["--max-frames", "1000"], "--max-frames"),
+        (["--trace-threshold", "-1"], "--trace-threshold"),
+    ],
+)
+def test_settings_the_learner_would_ignore_are_refused(args, flag):
+    p = sweep("trial", *args, "--episodes", "5")
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and flag in lines[0], p.stderr

@@ -375,3 +375,48 @@ def test_the_epsilon_probe_pairs_with_the_shared_table_probe():
         assert (a.config.seed, a.config.resolved_hash_seed) == (b.config.seed, b.config.resolved_hash_seed)
         assert (a.config.epsilon, b.config.epsilon) == (0.0, 0.05)
         assert a.config == dataclasses.replace(b.config, epsilon=0.0)
+
+
+# ------------------------------------------------------------------------- one table of settings
+
+
+def test_every_setting_has_one_name_per_place_and_the_places_agree():
+    """agents.config.SETTINGS is the only table: the sweep keys, CLI flags and MLflow params derive from it."""
+    from agents.config import SETTINGS, TrialConfig
+    from sweep.cli import build_parser
+    from sweep.spec import CASE_KEYS, TOP_KEYS
+    from sweep.tracking import trial_params
+
+    params = trial_params(TrialConfig())
+    assert [s.param for s in SETTINGS] == [p for p in params if p not in ("features", "version")]
+    trial = build_parser()._subparsers._group_actions[0].choices["trial"]
+    flags = {opt for action in trial._actions for opt in action.option_strings}
+    assert {s.flag for s in SETTINGS} <= flags
+    tops = {s.key.split(".")[0] for s in SETTINGS if s.key is not None}
+    assert tops <= set(TOP_KEYS)
+    assert CASE_KEYS[:4] == ("env.id", "hashing", "m", "alpha")
+
+
+def test_trace_threshold_is_a_setting_under_one_name_everywhere():
+    spec = parse_spec(MINIMAL + "trace_threshold: 0.01\n")
+    assert {t.config.trace_threshold for t in spec.trials} == {0.01}
+    # A scalar is not in the key: the same keys as the file without it.
+    assert [t.key for t in spec.trials] == [t.key for t in parse_spec(MINIMAL).trials]
+    assert parse_spec(MINIMAL).trials[0].config.trace_threshold == 0.0
+    # The ablation: a case may pin it, and then it is part of the key.
+    ablation = parse_spec(_mutate(cases="[{trace_threshold: 0.0}, {trace_threshold: 0.01}]"))
+    assert ablation.trials[0].key == "env_id=MountainCar-v0,hashing=standard,m=50,alpha=0.5,trace_threshold=0.0,trial=0"
+    with pytest.raises(SpecError) as info:
+        parse_spec(_mutate(trace_threshold=2))
+    assert info.value.key == "trace_threshold"
+
+
+def test_trial_keys_that_pin_case_settings_are_unchanged():
+    """Resume finds trials by key: these keys were made before trace_threshold existed, and must not move."""
+    spec = parse_spec(
+        _mutate(cases="[{hashing: standard, lambda: 0.0, traces: replacing, layout: shared, epsilon: 0.1}]")
+    )
+    assert spec.trials[0].key == (
+        "env_id=MountainCar-v0,hashing=standard,m=50,alpha=0.5,lambda=0.0,epsilon=0.1,traces=replacing,"
+        "layout=shared,trial=0"
+    )
