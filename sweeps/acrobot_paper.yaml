@@ -1,15 +1,20 @@
-# Figure 2 (right), the paper's protocol (Sec. 4.2.1): Acrobot (Sutton 1996 dynamics, book_or_nips = nips),
-# 48 tilings of 6x6x6x6 over (theta1, theta2, dtheta1, dtheta2), gamma = 1, lambda = 0.9, epsilon = 0, alpha
-# swept (and divided by the 48 tilings), m log-spaced over [100, 2000], 100 trials of 10,000 episodes
-# (5,000-step cap), then 500 evaluation episodes with alpha = 0.
+# Figure 2 (right), the paper's protocol (Sec. 4.2.1): Acrobot with the book's dynamics (book_or_nips:
+# book; Sutton confirmed the 1996 results used the book's equations, see agents/envs.py), 48 tilings of
+# 6x6x6x6 over (theta1, theta2, dtheta1, dtheta2), gamma = 1, lambda = 0.9, epsilon = 0, alpha swept (and
+# divided by the 48 tilings), m log-spaced over [100, 2000], 100 trials of 10,000 episodes (5,000-step
+# cap), then 500 evaluation episodes with alpha = 0.
+#
+# m means what eq. (3) says: one table of m weights for all of phi(s, a) (layout: shared, m weights in
+# all).  acrobot_paper_per_action.yaml is the per-action variant (3 m weights), same keys and seeds.
 #
 #   sweep run sweeps/acrobot_paper.yaml
 #   sweep report sweeps/acrobot_paper.yaml --out reports/acrobot_paper
 name: acrobot_paper
-description: "Figure 2, Acrobot: steps to goal against m, standard vs tug-of-war hashing (paper protocol)."
+description: "Figure 2, Acrobot: steps to goal against m, standard vs tug-of-war hashing (paper protocol, one shared table of m weights)."
 seed: 2012
-env: {id: Acrobot-v1, max_episode_steps: 5000}
+env: {id: Acrobot-v1, max_episode_steps: 5000, kwargs: {book_or_nips: book}}
 features: {kind: tiles, tilings: 48, bins: 6}
+layout: shared
 hashing: [standard, tug_of_war]
 m: [100, 153, 235, 361, 554, 850, 1304, 2000]
 alpha: [0.05, 0.1, 0.2, 0.5]

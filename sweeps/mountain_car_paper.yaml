@@ -2,15 +2,19 @@
 # gamma = 1, lambda = 0.9, epsilon = 0, alpha swept (and divided by the 10 tilings), m log-spaced over
 # [20, 1000], 100 trials of 10,000 episodes (5,000-step cap), then 500 evaluation episodes with alpha = 0.
 #
+# m means what eq. (3) says: one table of m weights for all of phi(s, a) (layout: shared, m weights in
+# all).  mountain_car_paper_per_action.yaml is the per-action variant (3 m weights), same keys and seeds.
+#
 #   sweep run sweeps/mountain_car_paper.yaml
 #   sweep report sweeps/mountain_car_paper.yaml --out reports/mountain_car_paper
 #
 # The report picks, for each (hashing, m), the best alpha that never diverged in any trial (the paper's rule).
 name: mountain_car_paper
-description: "Figure 2, Mountain Car: steps to goal against m, standard vs tug-of-war hashing (paper protocol)."
+description: "Figure 2, Mountain Car: steps to goal against m, standard vs tug-of-war hashing (paper protocol, one shared table of m weights)."
 seed: 2012
 env: {id: MountainCar-v0, max_episode_steps: 5000}
 features: {kind: tiles, tilings: 10, bins: 9}
+layout: shared
 hashing: [standard, tug_of_war]
 m: [20, 35, 61, 107, 187, 327, 572, 1000]
 alpha: [0.05, 0.1, 0.2, 0.5]

@@ -1,8 +1,8 @@
-# Figure 2 (left), quick, with one shared table: the mountain_car_quick.yaml protocol with layout: shared, so
-# the action is hashed into the key and the whole agent has m weights (not m per action), as in a
-# tiles.c-style implementation with a single memory.  It probes whether the memory layout explains
-# why the quick per-action sweeps show no tug-of-war advantage (docs/reproduction.md).  m is multiplied
-# by 3 relative to mountain_car_quick.yaml, to keep the total memory the same.  A few minutes on 2 cores.
+# Figure 2 (left), quick, one shared table at 3x the table sizes: the mountain_car_quick.yaml protocol
+# (layout: shared, m weights in all) on m = 3 x the per-action sizes of mountain_car_quick_per_action.yaml
+# (183 ~ 3 x 61, ..., 3000 = 3 x 1000), so that each m here has the same total memory as the per-action
+# sweep's m / 3.  It was first run to probe whether the memory layout explains why the per-action sweeps
+# show no tug-of-war advantage (docs/reproduction.md).  A few minutes on 2 cores.
 #
 #   sweep run sweeps/mountain_car_shared_quick.yaml
 #   sweep report sweeps/mountain_car_shared_quick.yaml --out reports/mountain_car_shared_quick
