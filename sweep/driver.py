@@ -635,7 +635,7 @@ class Driver:
         self.out.flush()
 
     def _summary(self) -> None:
-        from sweep.report import mean_ci
+        from sweep.stats import mean_ci
 
         st, spec = self.stats, self.spec
         rows = []

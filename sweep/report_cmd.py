@@ -1,7 +1,7 @@
 """``sweep report NAME_OR_FILE``: per-configuration table, the paper's figures and tests, from MLflow.
 
 Figure 2 and its per-m comparison for Mountain Car / Acrobot runs (Sec. 4.2.1); Figure 3, the
-normalised scores and the Welch counts for Atari runs (Sec. 4.2.2).  See ``sweep.report``.
+normalised scores and the Welch counts for Atari runs (Sec. 4.2.2).  See the ``sweep.report`` package.
 """
 
 from __future__ import annotations
@@ -22,13 +22,15 @@ def add_parser(subparsers) -> None:
         description=(
             "Read a sweep's FINISHED trial runs from MLflow and write DIR/summary.csv (mean, 95%% CI "
             "and count of final_score and the eval metrics, and diverged counts, per configuration) "
-            "and DIR/final_score_vs_m-ENV.png (best non-diverged alpha per hashing method and m).  "
-            "Mountain Car / Acrobot runs add Figure 2 (DIR/performance_vs_m.png and .csv: evaluation "
-            "steps to goal of the best never-diverged alpha against m, 95%% bands, the random agent) "
-            "and DIR/comparison.csv (per m, two-sided Welch test at 95%%).  Atari runs add "
-            "DIR/normalized_scores.csv, DIR/score_distribution.png (Figure 3) and DIR/welch.csv (per m, "
-            "games where tug-of-war is better / worse / not different at 99%%).  Every file is also "
-            "logged on the sweep's parent run, under report/."
+            "and DIR/final_score_vs_m-ENV.png (alpha per hashing method and m: the best never-diverged "
+            "by final score; every trial a dot, bootstrap 95%% intervals).  Mountain Car / Acrobot runs "
+            "add Figure 2 (DIR/performance_vs_m.png and .csv: evaluation steps to goal against m, alpha "
+            "the best never-diverged by evaluation steps, every trial, bootstrap 95%% intervals within "
+            "[0, cap], the random agent) and DIR/comparison.csv (per m and pair of methods, two-sided "
+            "Welch test at 95%%).  Atari runs add DIR/normalized_scores.csv, DIR/score_distribution.png "
+            "(Figure 3) and DIR/welch.csv (per pair of methods and m, games where the method is better / "
+            "worse / not different at 99%%).  dependent_sign runs are compared with both other methods.  "
+            "Every file is also logged on the sweep's parent run, under report/."
         ),
     )
     p.add_argument("sweep", metavar="NAME_OR_FILE", help="the sweep's name, or its sweep file")
@@ -70,12 +72,12 @@ def main(args: argparse.Namespace) -> int:
         print(rep.table[cols].to_string(index=False))
         if not rep.comparison.empty:
             print(
-                "\nFigure 2 (Sec. 4.2.1): evaluation steps to goal at the best never-diverged alpha; "
-                "tug-of-war vs standard, two-sided Welch test at 95%"
+                "\nFigure 2 (Sec. 4.2.1): evaluation steps to goal at each method's best never-diverged alpha "
+                "(selected by evaluation steps); two-sided Welch test at 95%"
             )
-            shown = ["env_id", "m", "standard_alpha", "standard_steps", "tug_of_war_alpha", "tug_of_war_steps"]
+            shown = ["env_id", "m", "method", "method_alpha", "method_steps", "baseline", "baseline_alpha"]
             print(
-                rep.comparison[shown + ["verdict"]]
+                rep.comparison[shown + ["baseline_steps", "verdict"]]
                 .assign(p_value=rep.comparison["p_value"].map(lambda p: f"{p:.3g}"))
                 .to_string(index=False)
             )
@@ -83,7 +85,10 @@ def main(args: argparse.Namespace) -> int:
                 print(f"random agent on {env_id}: {level:.1f} steps (mean of 500 episodes)")
         if not rep.welch.empty:
             games = rep.scores["game"].nunique()
-            print(f"\nAtari (Sec. 4.2.2), {games} games: tug-of-war vs standard per game, two-tailed Welch test at 99%")
+            print(
+                f"\nAtari (Sec. 4.2.2), {games} games: games where the method is better / worse than the baseline, "
+                "two-tailed Welch test at 99%"
+            )
             print(rep.welch.to_string(index=False))
             mean_z = rep.scores.groupby(["hashing", "m", "alpha"])["z"].agg(["mean", "count"])
             print("\nmean inter-algorithm normalised score z per configuration (count = games with a score)")

@@ -178,7 +178,9 @@ def test_normalized_scores_match_an_independent_computation(report):
 def test_welch_counts_match_scipy_on_the_planted_scores(report):
     rep, out = report
     welch = pd.read_csv(out / "welch.csv")
-    assert list(welch.columns) == ["m", "better", "worse", "no_difference"]
+    assert list(welch.columns) == ["method", "baseline", "m", "better", "worse", "no_difference"]
+    # No dependent_sign runs: only the paper's pair.
+    assert set(zip(welch["method"], welch["baseline"], strict=True)) == {("tug_of_war", "standard")}
     expected = _expected_welch()
     got = {
         int(r.m): {"better": r.better, "worse": r.worse, "no_difference": r.no_difference} for r in welch.itertuples()
@@ -191,7 +193,7 @@ def test_welch_counts_match_scipy_on_the_planted_scores(report):
     }
     games = pd.read_csv(out / "welch_games.csv").set_index(["m", "game"])
     assert not games.loc[(5000, "SpaceInvaders"), "testable"]
-    assert games.loc[(5000, "SpaceInvaders"), "standard_n"] == 1
+    assert games.loc[(5000, "SpaceInvaders"), "baseline_n"] == 1
     assert games.loc[(1000, "Freeway"), "p_value"] == 0.0
     assert games.loc[(1000, "MontezumaRevenge"), "p_value"] == 1.0
     tow, std = _planted()[("Pong", "tug_of_war", 1000)], _planted()[("Pong", "standard", 1000)]
@@ -296,8 +298,83 @@ def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_p
     # The cross-game analysis then runs on the selected configurations only.
     assert set(zip(rep.scores["hashing"], rep.scores["alpha"], strict=True)) == set(chosen.items())
     assert (rep.scores[rep.scores["hashing"] == "tug_of_war"]["z"] == 1.0).all()
-    assert set(rep.welch_games["standard_alpha"]) == {0.1}
+    assert set(rep.welch_games["baseline_alpha"]) == {0.1}
     for game in ("Pong", "Freeway"):
         tow, std = ALPHA_SCORES[(game, "tug_of_war", 0.5)], ALPHA_SCORES[(game, "standard", 0.1)]
         (p,) = rep.welch_games[rep.welch_games["game"] == game]["p_value"]
         assert p == pytest.approx(stats.ttest_ind(tow, std, equal_var=False).pvalue)
+
+
+# ------------------------------------------------ dependent_sign: a third method in the cross-game analysis
+
+DEP_SWEEP = """\
+name: atari-dependent-sign-test
+seed: 9
+env: {id: [ALE/Pong-v5, ALE/Freeway-v5]}
+features: {kind: atari}
+hashing: [standard, tug_of_war, dependent_sign]
+m: 1000
+alpha: 0.1
+lambda: 0.0
+gamma: 0.999
+epsilon: 0.05
+episodes: 600
+trials: 3
+"""
+# (game, hashing) -> per-trial scores: on Pong dependent sign sits between the two, on Freeway it ties tug-of-war.
+DEP_SCORES = {
+    ("Pong", "standard"): [-20.0, -19.0, -21.0],
+    ("Pong", "tug_of_war"): [-8.0, -9.0, -7.0],
+    ("Pong", "dependent_sign"): [-14.0, -13.5, -14.5],
+    ("Freeway", "standard"): [10.0, 11.0, 12.0],
+    ("Freeway", "tug_of_war"): [15.0, 16.0, 17.0],
+    ("Freeway", "dependent_sign"): [15.5, 16.0, 16.5],
+}
+
+
+def test_dependent_sign_gets_welch_counts_against_both_methods_and_its_own_colour(tmp_path, tracking_uri):
+    from sweep.report.style import METHOD_COLOURS
+
+    spec = parse_spec(DEP_SWEEP)
+    tr = Tracking(tracking_uri)
+    exp = tr.experiment_id(spec.name)
+    parent = tr.parent_run(exp, spec)
+    for t in spec.trials:
+        c = t.config
+        result = _result(c, DEP_SCORES[(game_name(c.env_id), c.hashing)][t.index], False)
+        run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
+        tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind, every=300)
+    rep = make_report(spec.name, tracking_uri, tmp_path / "out")
+
+    welch = pd.read_csv(tmp_path / "out" / "welch.csv")
+    pairs = [("tug_of_war", "standard"), ("dependent_sign", "standard"), ("tug_of_war", "dependent_sign")]
+    assert list(zip(welch["method"], welch["baseline"], strict=True)) == pairs
+    expected = {}
+    for method, baseline in pairs:
+        c = {"better": 0, "worse": 0, "no_difference": 0}
+        for game in ("Pong", "Freeway"):
+            x, y = DEP_SCORES[(game, method)], DEP_SCORES[(game, baseline)]
+            p = stats.ttest_ind(x, y, equal_var=False).pvalue
+            c["no_difference" if p >= 0.01 else ("better" if np.mean(x) > np.mean(y) else "worse")] += 1
+        expected[(method, baseline)] = c
+    got = {
+        (r.method, r.baseline): dict(better=r.better, worse=r.worse, no_difference=r.no_difference)
+        for r in welch.itertuples()
+    }
+    assert got == expected
+    # The planted scores make the pairs differ, so a mixed-up pair would show.
+    assert expected == {
+        ("tug_of_war", "standard"): {"better": 2, "worse": 0, "no_difference": 0},
+        ("dependent_sign", "standard"): {"better": 2, "worse": 0, "no_difference": 0},
+        ("tug_of_war", "dependent_sign"): {"better": 1, "worse": 0, "no_difference": 1},
+    }
+    assert set(rep.scores["hashing"]) == {"standard", "tug_of_war", "dependent_sign"}
+
+    import matplotlib.image
+
+    rgb = matplotlib.image.imread(tmp_path / "out" / "score_distribution.png")[..., :3]
+    for method, colour in METHOD_COLOURS.items():
+        if method == "none":
+            continue
+        want = np.array([int(colour[i : i + 2], 16) for i in (1, 3, 5)]) / 255.0
+        assert np.all(np.abs(rgb - want) < 1.5 / 255, axis=-1).sum() >= 30, method

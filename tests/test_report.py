@@ -11,7 +11,7 @@ from scipy import stats
 
 from agents.config import TrialResult
 from sweep.cli import main
-from sweep.report import best_alpha, make_report, mean_ci, welch
+from sweep.report import best_alpha, make_report
 from sweep.tracking import TAG_KEY, Tracking
 
 SWEEP = """\
@@ -141,15 +141,6 @@ def test_logged_history_and_curve_agree(store):
     r = results[t.key]
     assert [m.value for m in sorted(history, key=lambda m: m.step)] == [float(r.episode_returns[s]) for s in steps]
     assert run.data.metrics["final_score"] == pytest.approx(r.episode_returns[-500:].mean())
-
-
-def test_mean_ci_edge_cases():
-    assert math.isnan(mean_ci([])[0])
-    m, h, n = mean_ci([2.0])
-    assert (m, n) == (2.0, 1) and math.isnan(h)
-    m, h, n = mean_ci([1.0, 3.0, float("nan")])
-    assert (m, n) == (2.0, 2)
-    assert h == pytest.approx(stats.t.ppf(0.975, 1) * math.sqrt(2) / math.sqrt(2))
 
 
 def test_best_alpha_of_all_diverged_is_empty():
@@ -320,7 +311,18 @@ def test_figure2_comparison_is_welchs_test_on_the_selected_alphas(fig2_store, fi
     _, _, planted, _ = fig2_store
     rep, out = fig2_report
     comp = pd.read_csv(out / "comparison.csv")
-    assert list(comp.columns[:6]) == ["env_id", "m", "standard_steps", "tug_of_war_steps", "verdict", "p_value"]
+    assert list(comp.columns[:8]) == [
+        "env_id",
+        "m",
+        "method",
+        "baseline",
+        "method_steps",
+        "baseline_steps",
+        "verdict",
+        "p_value",
+    ]
+    # No dependent_sign runs: only the paper's pair is compared.
+    assert set(zip(comp["method"], comp["baseline"], strict=True)) == {("tug_of_war", "standard")}
     expected = _expected_selection(planted)
     verdicts = {}
     for row in comp.itertuples():
@@ -336,8 +338,8 @@ def test_figure2_comparison_is_welchs_test_on_the_selected_alphas(fig2_store, fi
                 else ("tug_of_war better" if tow[1].mean() < std[1].mean() else "standard better")
             )
             assert row.verdict == want
-            assert row.standard_steps == pytest.approx(std[1].mean())
-            assert row.tug_of_war_steps == pytest.approx(tow[1].mean())
+            assert row.baseline_steps == pytest.approx(std[1].mean())
+            assert row.method_steps == pytest.approx(tow[1].mean())
         verdicts[(row.env_id, row.m)] = row.verdict
     # The planted levels cover every verdict, so the test can tell them apart.
     assert verdicts[("MountainCar-v0", 20)] == "not tested"
@@ -359,14 +361,141 @@ def test_figure2_files_are_drawn_and_logged_and_printed(fig2_store, tmp_path, ca
     assert {"report/performance_vs_m.png", "report/performance_vs_m.csv", "report/comparison.csv"} <= logged
 
 
-@pytest.mark.filterwarnings("ignore:Precision loss occurred:RuntimeWarning")  # scipy, on a constant side
-def test_welch_edge_cases():
-    assert all(math.isnan(v) for v in welch([1.0], [1.0, 2.0, 3.0]))  # fewer than 2: not testable
-    assert welch([5.0, 5.0], [5.0, 5.0, 5.0]) == (0.0, 1.0)  # identical constants
-    assert welch([6.0, 6.0], [5.0, 5.0]) == (math.inf, 0.0)  # different constants: an exact difference
-    assert welch([5.0, 5.0], [6.0, 6.0])[0] == -math.inf
-    x, y = [1.0, 2.0, 4.0], [3.0, 3.0, 3.0]  # zero variance on one side only: scipy's test
-    assert welch(x, y)[1] == pytest.approx(stats.ttest_ind(x, y, equal_var=False).pvalue)
-    assert welch([1.0, 2.0, float("nan")], [2.0, 3.0])[1] == pytest.approx(
-        stats.ttest_ind([1.0, 2.0], [2.0, 3.0], equal_var=False).pvalue
-    )
+# ------------------------------------- honest figures: bimodal outcomes, dependent_sign, one colour per method
+
+DEP_SWEEP = """\
+name: bimodal-test
+seed: 21
+env: {id: MountainCar-v0}
+features: {kind: tiles}
+hashing: [standard, tug_of_war, dependent_sign]
+m: [50, 500]
+alpha: [0.1, 0.5]
+episodes: 10
+eval_episodes: 2
+trials: 4
+"""
+CAP = 5000
+# Per (hashing, m, alpha), the evaluation steps of the 4 trials: half of standard's trials at m=50 are
+# stuck at the cap (bimodal), the case where a Student-t band leaves [0, cap].
+_BIMODAL = {
+    ("standard", 50, 0.1): [CAP, CAP, 160, 170],
+    ("standard", 50, 0.5): [CAP, CAP, CAP, 150],
+    ("standard", 500, 0.1): [300, 320, 310, 330],
+    ("standard", 500, 0.5): [CAP, 200, 210, 220],
+    ("tug_of_war", 50, 0.1): [400, 420, 410, 430],
+    ("tug_of_war", 50, 0.5): [CAP, 180, 190, 200],
+    ("tug_of_war", 500, 0.1): [250, 260, 240, 270],
+    ("tug_of_war", 500, 0.5): [150, 155, 160, 165],
+    ("dependent_sign", 50, 0.1): [600, 650, 620, 640],
+    ("dependent_sign", 50, 0.5): [500, 510, 520, 530],
+    ("dependent_sign", 500, 0.1): [170, 175, 180, 185],
+    ("dependent_sign", 500, 0.5): [300, 305, 310, 315],
+}
+
+
+@pytest.fixture(scope="module")
+def bimodal_report(make_sweep_store, tmp_path_factory):
+    """Training returns are minus 1.1 x the evaluation steps (capped): bimodal too, and always <= 0."""
+    uri, tr, spec, exp, parent = make_sweep_store("bimodal-store", DEP_SWEEP)
+    for t in spec.trials:
+        c = t.config
+        steps = float(_BIMODAL[(c.hashing, c.m, c.alpha)][t.index])
+        ev = np.full(c.eval_episodes, -steps)
+        returns = np.full(c.episodes, -min(1.1 * steps, CAP))
+        result = TrialResult(
+            config=c,
+            outcome="completed",
+            episode_returns=returns,
+            episode_lengths=(-returns).astype(np.int64),
+            eval_returns=ev,
+            eval_lengths=(-ev).astype(np.int64),
+            steps=int(-returns.sum()),
+            seconds=1.0,
+            path="compiled",
+            n_features=810,
+            diverged_episode=None,
+        )
+        run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
+        tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind)
+    out = tmp_path_factory.mktemp("bimodal-out")
+    return make_report(spec.name, uri, out), out
+
+
+def test_intervals_stay_within_what_is_possible_on_bimodal_outcomes(bimodal_report):
+    rep, out = bimodal_report
+    perf = pd.read_csv(out / "performance_vs_m.csv")
+    std50 = perf[(perf["hashing"] == "standard") & (perf["m"] == 50)].iloc[0]
+    # The premise: the Student-t band of this point runs past the cap and below zero.
+    assert std50["steps_mean"] + std50["ci95"] > CAP and std50["steps_mean"] - std50["ci95"] < 0
+    assert (perf["ci_low"] >= 0).all() and (perf["ci_high"] <= perf["max_episode_steps"]).all()
+    assert (perf["ci_low"] <= perf["steps_mean"]).all() and (perf["steps_mean"] <= perf["ci_high"]).all()
+    best = pd.read_csv(out / "best_alpha.csv")
+    assert (best["final_score_ci_high"] <= 0).all() and (best["final_score_ci_low"] >= -CAP).all()
+    assert (best["final_score_mean"] + best["final_score_ci95"] > 0).any()  # what the old bars drew
+    # The bootstrap interval is the percentile interval of the selected alpha's trials, as sweep.stats gives it.
+    from sweep.stats import bootstrap_ci
+
+    steps = np.asarray(_BIMODAL[("standard", 50, std50["alpha"])], dtype=float)
+    assert (std50["ci_low"], std50["ci_high"]) == pytest.approx(bootstrap_ci(steps, bounds=(0, CAP))[1:3])
+
+
+def test_each_figure_labels_its_alpha_rule(bimodal_report):
+    rep, out = bimodal_report
+    best, perf = pd.read_csv(out / "best_alpha.csv"), pd.read_csv(out / "performance_vs_m.csv")
+    assert set(best["selected_by"]) == {"highest mean final_score (training) among never-diverged alphas"}
+    assert set(perf["selected_by"]) == {"lowest mean eval_length_mean (evaluation steps) among never-diverged alphas"}
+    sel = {(r.hashing, r.m): r.alpha for r in perf.itertuples()}
+    assert sel[("standard", 500)] == 0.1 and sel[("standard", 50)] == 0.1  # 315 vs 1407.5, 2582.5 vs 3787.5 steps
+    # Each table's alpha is the best never-diverged one by its own measure (ties to the smaller alpha).
+    for r in best.itertuples():
+        scores = {a: -np.mean([min(1.1 * s, CAP) for s in _BIMODAL[(r.hashing, r.m, a)]]) for a in (0.1, 0.5)}
+        assert r.alpha == max(scores, key=lambda a: (scores[a], -a))
+    for r in perf.itertuples():
+        means = {a: np.mean(_BIMODAL[(r.hashing, r.m, a)]) for a in (0.1, 0.5)}
+        assert r.alpha == min(means, key=lambda a: (means[a], a))
+
+
+def test_dependent_sign_is_compared_with_both_other_methods(bimodal_report):
+    rep, out = bimodal_report
+    comp = pd.read_csv(out / "comparison.csv")
+    pairs = set(zip(comp["method"], comp["baseline"], strict=True))
+    assert pairs == {("tug_of_war", "standard"), ("dependent_sign", "standard"), ("tug_of_war", "dependent_sign")}
+    perf = pd.read_csv(out / "performance_vs_m.csv").set_index(["hashing", "m"])
+    for row in comp.itertuples():
+        x = np.asarray(_BIMODAL[(row.method, row.m, perf.loc[(row.method, row.m), "alpha"])], dtype=float)
+        y = np.asarray(_BIMODAL[(row.baseline, row.m, perf.loc[(row.baseline, row.m), "alpha"])], dtype=float)
+        p = stats.ttest_ind(x, y, equal_var=False).pvalue
+        assert row.p_value == pytest.approx(p, rel=1e-9)
+        want = "indistinguishable" if p >= 0.05 else f"{row.method if x.mean() < y.mean() else row.baseline} better"
+        assert row.verdict == want
+    verdicts = {(r.method, r.baseline, r.m): r.verdict for r in comp.itertuples()}
+    # The planted values give both directions, so the verdict's wording is tested, not just its p.
+    assert verdicts[("tug_of_war", "dependent_sign", 50)] == "tug_of_war better"
+    assert verdicts[("tug_of_war", "dependent_sign", 500)] == "tug_of_war better"
+    assert verdicts[("dependent_sign", "standard", 500)] == "dependent_sign better"
+    assert set(rep.best["hashing"]) == {"standard", "tug_of_war", "dependent_sign"}
+
+
+def _has_colour(png, hex_colour: str, min_pixels: int = 30) -> bool:
+    import matplotlib.image
+
+    rgb = matplotlib.image.imread(png)[..., :3]
+    want = np.array([int(hex_colour[i : i + 2], 16) for i in (1, 3, 5)]) / 255.0
+    return int(np.all(np.abs(rgb - want) < 1.5 / 255, axis=-1).sum()) >= min_pixels
+
+
+def test_one_colour_per_method_in_every_figure(bimodal_report):
+    """The figures draw from one mapping object, and each method's exact colour is in both PNGs."""
+    from sweep.report import atari, classic, style, summary
+
+    rep, out = bimodal_report
+    assert classic.style.METHOD_COLOURS is summary.style.METHOD_COLOURS is atari.style.METHOD_COLOURS
+    assert set(style.METHODS) == set(style.METHOD_COLOURS) == {"none", "standard", "tug_of_war", "dependent_sign"}
+    assert len(set(style.METHOD_COLOURS.values())) == 4
+    figures = [out / "performance_vs_m.png", out / "final_score_vs_m-MountainCar-v0.png"]
+    for method in ("standard", "tug_of_war", "dependent_sign"):
+        assert all(_has_colour(f, style.METHOD_COLOURS[method]) for f in figures), method
+    # The old figures drew tug-of-war red in one and orange in the other; neither is left.
+    for old in ("#d62728", "#ff7f0e"):
+        assert not any(_has_colour(f, old, 1) for f in figures)

@@ -1,0 +1,119 @@
+"""``make_report``: every analysis that applies to a sweep's runs, written to a directory and logged
+on the sweep's parent run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sweep.report.atari import (
+    atari_alpha_selection,
+    normalized_scores,
+    plot_score_distribution,
+    score_distribution,
+    welch_counts,
+)
+from sweep.report.classic import FIGURE2_ENVS, figure2_comparison, figure2_performance, plot_performance
+from sweep.report.summary import best_alpha, load_runs, plot_final_score, pooled_settings, summarize, trial_values
+from sweep.tracking import Tracking, TrackingError
+
+__all__ = ["Report", "make_report"]
+
+
+@dataclass
+class Report:
+    """What ``make_report`` wrote: the tables (empty where an analysis does not apply) and the files."""
+
+    name: str
+    table: pd.DataFrame
+    best: pd.DataFrame
+    files: list[Path]
+    parent_run_id: str | None
+    performance: pd.DataFrame = field(default_factory=pd.DataFrame)
+    comparison: pd.DataFrame = field(default_factory=pd.DataFrame)
+    scores: pd.DataFrame = field(default_factory=pd.DataFrame)
+    alpha_selection: pd.DataFrame = field(default_factory=pd.DataFrame)
+    welch: pd.DataFrame = field(default_factory=pd.DataFrame)
+    welch_games: pd.DataFrame = field(default_factory=pd.DataFrame)
+    notes: list[str] = field(default_factory=list)
+
+
+def make_report(name: str, uri: str, out_dir: str | Path) -> Report:
+    """Write the report of sweep ``name`` to ``out_dir`` and log every file on its parent run (``report/``).
+
+    Always: ``summary.csv``, ``best_alpha.csv`` and ``final_score_vs_m-ENV.png``.  For Mountain Car
+    and Acrobot runs (Sec. 4.2.1, Figure 2): ``performance_vs_m.csv``, ``performance_vs_m.png`` and
+    ``comparison.csv``.  For ``ALE/...`` runs (Sec. 4.2.2, Figure 3): ``normalized_scores.csv``,
+    ``score_distribution.csv``, ``score_distribution.png``, ``welch.csv`` and ``welch_games.csv``,
+    plus ``alpha_selection.csv`` when a (hashing, m) was run at several alphas; the cross-game
+    analysis then uses the selected alpha of each (hashing, m).
+    """
+    runs, exp = load_runs(uri, name)
+    table = summarize(runs)
+    if table.empty:
+        raise TrackingError(f"sweep {name!r} has no trial runs in {uri}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary_path = out / "summary.csv"
+    table.to_csv(summary_path, index=False)
+    trials = trial_values(runs)
+    best = best_alpha(table, trials)
+    best_path = out / "best_alpha.csv"
+    best.to_csv(best_path, index=False)
+    files = [summary_path, best_path] + (plot_final_score(best, trials, out, name) if not best.empty else [])
+    rep = Report(name, table, best, files, None)
+
+    env_ids = runs.get("params.env_id", pd.Series(dtype=object)).astype(str)
+    if trials["env_id"].isin(FIGURE2_ENVS).any():
+        pooled = pooled_settings(runs, env_ids.isin(FIGURE2_ENVS))
+        if pooled:
+            rep.notes.append(f"Figure 2 pools runs whose {', '.join(pooled)} differ")
+        rep.performance = figure2_performance(trials)
+        rep.comparison = figure2_comparison(trials, rep.performance)
+        for f, df in (("performance_vs_m.csv", rep.performance), ("comparison.csv", rep.comparison)):
+            df.to_csv(out / f, index=False)
+            files.append(out / f)
+        files.append(plot_performance(rep.performance, trials, out / "performance_vs_m.png", name))
+        for r in rep.performance[rep.performance["note"] != ""].itertuples():
+            rep.notes.append(f"Figure 2, {r.env_id}, {r.hashing}, m={r.m}: no point, {r.note} (alphas {r.alphas})")
+
+    atari = trials[trials["env_id"].str.startswith("ALE/")]
+    if not atari.empty:
+        pooled = pooled_settings(runs, env_ids.str.startswith("ALE/"))
+        if pooled:
+            rep.notes.append(f"the Atari analysis pools runs whose {', '.join(pooled)} differ")
+        scores = normalized_scores(atari)
+        if scores.groupby(["game", "hashing", "m"])["alpha"].nunique().max() > 1:
+            rep.alpha_selection = atari_alpha_selection(scores)
+            rep.alpha_selection.to_csv(out / "alpha_selection.csv", index=False)
+            files.append(out / "alpha_selection.csv")
+            chosen = rep.alpha_selection[rep.alpha_selection["selected"]][["hashing", "m", "alpha"]]
+            for h, m in set(map(tuple, rep.alpha_selection[["hashing", "m"]].to_numpy())) - set(
+                map(tuple, chosen[["hashing", "m"]].to_numpy())
+            ):
+                rep.notes.append(f"Atari, {h}, m={m}: every alpha diverged on some game; left out")
+            atari = atari.merge(chosen, on=["hashing", "m", "alpha"])
+            scores = normalized_scores(atari)
+        rep.scores = scores
+        rep.welch, rep.welch_games = welch_counts(atari)
+        distribution = score_distribution(scores)
+        for f, df in (
+            ("normalized_scores.csv", scores),
+            ("score_distribution.csv", distribution),
+            ("welch.csv", rep.welch),
+            ("welch_games.csv", rep.welch_games),
+        ):
+            df.to_csv(out / f, index=False)
+            files.append(out / f)
+        fine = score_distribution(scores, np.linspace(0.0, 1.0, 1001))  # the figure's steps within 0.001 of z
+        files.append(plot_score_distribution(fine, scores["game"].nunique(), out / "score_distribution.png", name))
+
+    tracking = Tracking(uri)
+    rep.parent_run_id = tracking.find_parent(exp)
+    if rep.parent_run_id is not None:
+        for f in files:
+            tracking.log_artifact(rep.parent_run_id, str(f), "report")
+    return rep

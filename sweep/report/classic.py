@@ -1,0 +1,278 @@
+"""Figure 2 (Sec. 4.2.1), for Mountain Car and Acrobot runs: steps to goal against m at the paper's
+alpha, and the per-m Welch comparisons of the methods.
+
+``performance_vs_m.csv`` / ``.png``: evaluation steps to goal of the best never-diverged alpha
+against m, every trial drawn, bootstrap 95% intervals, the random agent's level.
+``comparison.csv``: per m and pair of methods (tug-of-war against standard hashing; with
+``dependent_sign`` runs, also dependent sign against each), a two-sided Welch test at 95%.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sweep.report import style
+from sweep.report.summary import PAIRS, alpha_list, possible_range
+from sweep.stats import bootstrap_ci, mean_ci, welch
+
+__all__ = [
+    "FIGURE2_ENVS",
+    "PAIRS",
+    "STEPS_RULE",
+    "random_agent_steps",
+    "figure2_performance",
+    "figure2_comparison",
+    "plot_performance",
+]
+
+FIGURE2_ENVS = ("MountainCar-v0", "Acrobot-v1")
+"""The environments of the paper's Figure 2, in its panel order (left, right)."""
+
+STEPS_RULE = "lowest mean eval_length_mean (evaluation steps) among never-diverged alphas"
+"""How Figure 2 selects: the paper's rule applied to the measure Figure 2 reports."""
+
+
+def random_agent_steps(env_id: str, max_episode_steps: int = 5000, env_kwargs: dict | None = None) -> float:
+    """Mean steps to goal of the uniformly random policy: Figure 2's reference level.
+
+    The mean of ``agents.baselines.random_agent_lengths(env_id, episodes=500, max_episode_steps, seed=0)``
+    (capped episodes count at the cap), with Acrobot's ``book_or_nips`` taken from the runs' ``env_kwargs``.
+    """
+    from agents.baselines import random_agent_lengths
+
+    kwargs = {}
+    if env_kwargs and "book_or_nips" in env_kwargs:
+        kwargs["book_or_nips"] = str(env_kwargs["book_or_nips"])
+    lengths = random_agent_lengths(env_id, episodes=500, max_episode_steps=int(max_episode_steps), seed=0, **kwargs)
+    return float(np.mean(lengths))
+
+
+def _selected(trials: pd.DataFrame, env_id: str, hashing: str, m: int, alpha: float) -> np.ndarray:
+    sel = trials[
+        (trials["env_id"] == env_id) & (trials["hashing"] == hashing) & (trials["m"] == m) & (trials["alpha"] == alpha)
+    ]
+    return sel["eval_length_mean"].dropna().to_numpy(dtype=np.float64)
+
+
+def figure2_performance(trials: pd.DataFrame, random_steps: dict[str, float] | None = None) -> pd.DataFrame:
+    """Figure 2's points: per (env_id, hashing, m), the paper's alpha and its steps to goal (Sec. 4.2.1).
+
+    The paper's rule: "for each domain and each hashing method we performed a parameter sweep over
+    the learning rate alpha and selected the best value which did not cause the value estimates to
+    diverge".  Here an alpha is admissible for (env_id, hashing, m) when none of its FINISHED trials
+    has ``outcome=diverged``, and the best admissible alpha is the one with the lowest mean
+    ``eval_length_mean`` (evaluation steps to goal, alpha = 0), ties going to the smaller alpha
+    (``STEPS_RULE``).  When no alpha is admissible, the row has no point (``alpha``, ``steps_mean``
+    NaN) and ``note`` says why.
+
+    :param trials: ``trial_values`` of the runs (other environments are ignored).
+    :param random_steps: ``env_id -> random_agent_steps``; computed when not given.
+    :returns: columns ``env_id``, ``hashing``, ``m``, ``alpha``, ``selected_by``, ``steps_mean`` (mean
+        over the trials of ``eval_length_mean``), ``ci_low`` and ``ci_high`` (the percentile-bootstrap
+        95% interval, within [0, the episode cap]: what the figure draws), ``ci95`` (Student-t
+        half-width, as ``mean_ci``), ``n``, ``alphas`` (those run), ``diverged_alphas`` (those
+        disqualified), ``max_episode_steps``, ``random_agent_steps``, ``note``.
+    """
+    cols = ["env_id", "hashing", "m", "alpha", "selected_by", "steps_mean", "ci_low", "ci_high", "ci95", "n"]
+    cols += ["alphas", "diverged_alphas", "max_episode_steps", "random_agent_steps", "note"]
+    t = trials[trials["env_id"].isin(FIGURE2_ENVS)]
+    if t.empty:
+        return pd.DataFrame(columns=cols)
+    random_steps = dict(random_steps or {})
+    rows = []
+    for (env_id, hashing, m), g in t.groupby(["env_id", "hashing", "m"], sort=True):
+        cap = int(g["max_episode_steps"].iloc[0])
+        if env_id not in random_steps:
+            random_steps[env_id] = random_agent_steps(env_id, cap, g["env_kwargs"].iloc[0])
+        candidates, diverged = [], []
+        for alpha, a in g.groupby("alpha", sort=True):
+            if (a["outcome"] == "diverged").any():
+                diverged.append(alpha)
+                continue
+            mean, half, n = mean_ci(a["eval_length_mean"].tolist())
+            if n:
+                candidates.append((mean, alpha, half, n))
+        alphas = sorted(g["alpha"].unique())
+        row = dict(env_id=env_id, hashing=hashing, m=int(m), alphas=alpha_list(alphas), selected_by=STEPS_RULE)
+        row.update(diverged_alphas=alpha_list(diverged), max_episode_steps=cap, random_agent_steps=random_steps[env_id])
+        if candidates:
+            mean, alpha, half, n = min(candidates)
+            _, low, high, _ = bootstrap_ci(
+                _selected(t, env_id, hashing, m, alpha), bounds=possible_range(env_id, "eval_length_mean", cap)
+            )
+            row.update(alpha=alpha, steps_mean=mean, ci_low=low, ci_high=high, ci95=half, n=n, note="")
+        else:
+            why = (
+                "every alpha diverged in some trial"
+                if len(diverged) == len(alphas)
+                else "no evaluation (eval_length_mean) for any alpha that never diverged"
+            )
+            row.update(alpha=math.nan, steps_mean=math.nan, ci_low=math.nan, ci_high=math.nan, ci95=math.nan)
+            row.update(n=0, note=why)
+        rows.append(row)
+    order = {e: i for i, e in enumerate(FIGURE2_ENVS)}
+    out = pd.DataFrame(rows, columns=cols)
+    out = out.sort_values(["env_id", "hashing", "m"], key=lambda c: c.map(order) if c.name == "env_id" else c)
+    return out.reset_index(drop=True)
+
+
+def figure2_comparison(trials: pd.DataFrame, performance: pd.DataFrame, level: float = 0.95) -> pd.DataFrame:
+    """Per (env_id, pair of methods, m): the method against its baseline at the alphas Figure 2 selected.
+
+    The pairs are ``PAIRS`` whose two methods both ran on that environment.  A two-sided Welch
+    t-test (``sweep.stats.welch``) on the per-trial ``eval_length_mean`` of the two selected alphas;
+    significant when p < 1 - ``level``.  Fewer steps is better.  ``verdict`` is ``METHOD better``
+    (e.g. ``tug_of_war better``), ``BASELINE better`` or ``indistinguishable`` (also when the test is
+    not possible for lack of 2 trials on a side, which ``note`` then says), and ``not tested`` when
+    one method has no admissible alpha at that m (every alpha diverged somewhere): there is then
+    nothing to compare, and ``note`` says which.
+
+    :returns: columns ``env_id``, ``m``, ``method``, ``baseline``, ``method_steps``,
+        ``baseline_steps``, ``verdict``, ``p_value``, then ``method_alpha``, ``baseline_alpha``,
+        ``method_n``, ``baseline_n``, ``t``, ``note``.
+    """
+    cols = ["env_id", "m", "method", "baseline", "method_steps", "baseline_steps", "verdict", "p_value"]
+    cols += ["method_alpha", "baseline_alpha", "method_n", "baseline_n", "t", "note"]
+    rows = []
+    for env_id in dict.fromkeys(performance["env_id"]):
+        perf = performance[performance["env_id"] == env_id]
+        present = set(perf["hashing"])
+        for method, baseline in PAIRS:
+            if not {method, baseline} <= present:
+                continue
+            for m in sorted(perf[perf["hashing"].isin((method, baseline))]["m"].unique()):
+                rows.append(_compare(trials, perf[perf["m"] == m], env_id, int(m), method, baseline, level))
+    return pd.DataFrame(rows, columns=cols)
+
+
+def _compare(trials, perf, env_id: str, m: int, method: str, baseline: str, level: float) -> dict:
+    row: dict[str, object] = dict(env_id=env_id, m=m, method=method, baseline=baseline)
+    samples, missing = {}, []
+    for side, h in (("method", method), ("baseline", baseline)):
+        r = perf[perf["hashing"] == h]
+        alpha = float(r["alpha"].iloc[0]) if len(r) else math.nan
+        row[f"{side}_alpha"] = alpha
+        if math.isnan(alpha):
+            missing.append(f"{h}: {r['note'].iloc[0] if len(r) else 'not in the sweep at this m'}")
+            samples[side] = np.zeros(0)
+        else:
+            samples[side] = _selected(trials, env_id, h, m, alpha)
+        row[f"{side}_steps"] = float(samples[side].mean()) if samples[side].size else math.nan
+        row[f"{side}_n"] = int(samples[side].size)
+    if missing:
+        row.update(verdict="not tested", p_value=math.nan, t=math.nan, note="; ".join(missing))
+        return row
+    t, p = welch(samples["method"], samples["baseline"])
+    if math.isnan(p):
+        verdict, note = "indistinguishable", "not testable: fewer than 2 trials on a side"
+    elif p < 1 - level:
+        verdict = f"{method if row['method_steps'] < row['baseline_steps'] else baseline} better"
+        note = ""
+    else:
+        verdict, note = "indistinguishable", ""
+    row.update(verdict=verdict, p_value=p, t=t, note=note)
+    return row
+
+
+def plot_performance(performance: pd.DataFrame, trials: pd.DataFrame, path: Path, name: str) -> Path:
+    """Figure 2: evaluation steps to goal against m (log-log), one panel per environment.
+
+    Every trial of each method's selected alpha is a dot; the line joins the means, each with its
+    bootstrap 95% interval within [0, the episode cap].  A (hashing, m) with no admissible alpha is
+    a gap in its line, marked with an x at the bottom of the panel.  The random agent and the
+    episode cap are horizontal lines.  The y-axis is logarithmic because the random agent (about
+    4,900 steps on Mountain Car, mostly capped episodes) lies an order of magnitude above the
+    learners.  The selected alphas are written under the axis, one row per method.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import ticker
+
+    envs = list(dict.fromkeys(performance["env_id"]))
+    fig, axes = plt.subplots(1, len(envs), figsize=(6.6 * len(envs), 4.8), squeeze=False)
+    for ax, env_id in zip(axes[0], envs, strict=True):
+        g = performance[performance["env_id"] == env_id]
+        cap = float(g["max_episode_steps"].iloc[0])
+        bounds = possible_range(env_id, "eval_length_mean", cap)
+        methods = style.method_order(g["hashing"].unique())
+        hashed = [h for h in methods if h != "none"]
+        ms = sorted(g["m"].unique())
+        strip, lowest = [], []
+        for hashing in methods:
+            h = g[g["hashing"] == hashing].sort_values("m")
+            samples = [
+                _selected(trials, env_id, hashing, int(r.m), r.alpha) if math.isfinite(r.alpha) else np.zeros(0)
+                for r in h.itertuples()
+            ]
+            lowest += [float(s.min()) for s in samples if s.size]
+            if hashing == "none":
+                ok = h["steps_mean"].to_numpy(dtype=float)
+                if np.isfinite(ok).any():
+                    style.draw_reference(ax, hashing, samples[int(np.nanargmin(ok))], bounds)
+                continue
+            style.draw_trials(ax, hashing, hashed.index(hashing), len(hashed), h["m"].tolist(), samples, bounds)
+            strip.append((hashing, ms, [dict(zip(h["m"], h["alpha"], strict=True)).get(m, math.nan) for m in ms]))
+            gaps = h["m"].to_numpy(dtype=float)[~np.isfinite(h["steps_mean"].to_numpy(dtype=float))]
+            if gaps.size:
+                ax.plot(
+                    gaps,
+                    np.full(gaps.size, 0.02),
+                    "x",
+                    color=style.colour(hashing),
+                    markersize=8,
+                    transform=ax.get_xaxis_transform(),
+                    clip_on=False,
+                    label=f"{style.method_label(hashing)}: every α diverged",
+                )
+        level = float(g["random_agent_steps"].iloc[0])
+        ax.axhline(level, color="0.2", linestyle=":", linewidth=1.2, label="random agent")
+        ax.axhline(cap, color="0.6", linestyle="-", linewidth=0.8, label="episode cap")
+        # The values as text on the lines (they differ per panel; the legend is shared).  On Mountain
+        # Car the two are 2% apart, so the cap's label goes above its line and the random agent's below.
+        for y, text, va, c in (
+            (cap, f"cap {cap:,.0f}", "bottom", "0.45"),
+            (level, f"random {level:,.0f}", "top", "0.2"),
+        ):
+            ax.annotate(
+                text,
+                xy=(1.0, y),
+                xycoords=("axes fraction", "data"),
+                xytext=(-3, 0),
+                textcoords="offset points",
+                ha="right",
+                va=va,
+                fontsize=7,
+                color=c,
+            )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_ylim(0.6 * min(lowest + [level]), 1.6 * max(level, cap))
+        plain = ticker.FuncFormatter(lambda v, _: f"{v:,.0f}")
+        ax.xaxis.set_major_locator(ticker.FixedLocator(ms))
+        ax.xaxis.set_major_formatter(plain)
+        ax.xaxis.set_minor_formatter(ticker.NullFormatter())
+        ax.yaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.yaxis.set_major_formatter(plain)
+        ax.yaxis.set_minor_formatter(ticker.NullFormatter())
+        ax.set_xlabel("hash table size m")
+        ax.set_ylabel("steps to goal (evaluation, α = 0)")
+        ax.set_title(env_id)
+        ax.grid(True, which="both", alpha=0.3)
+        style.alpha_strip(ax, strip)
+    style.shared_legend(fig, axes[0])
+    # Two lines, so that long sweep names fit over a single panel.
+    fig.suptitle(
+        f"{name}\nα per (method, m): best never-diverged by mean evaluation steps; "
+        "dots: trials; bars: bootstrap 95% CI",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
