@@ -8,6 +8,7 @@ the sweep YAML and the MLflow params.
 from __future__ import annotations
 
 import math
+import reprlib
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
 
@@ -18,7 +19,7 @@ from features.hashing import METHODS
 __all__ = [
     "TrialConfig", "TrialResult", "ConfigError", "Setting", "SETTINGS", "setting", "derive_seed", "is_atari",
     "default_eval_episodes", "not_applicable", "table_weights", "TRACES", "LAYOUTS", "PROTOCOLS", "PATHS", "OUTCOMES",
-    "BYTES_PER_WEIGHT",
+    "BYTES_PER_WEIGHT", "short_repr",
 ]
 
 TRACES = ("accumulating", "replacing")
@@ -32,6 +33,17 @@ BYTES_PER_WEIGHT = 48
 """Learner memory per table entry: the exact-trace agent keeps about 4 float64 and 2 int64 arrays of
 the table's size (weights, traces and their bookkeeping), 6 x 8 bytes.  Sweep files and ``sweep
 trial`` refuse a table whose m x actions x this exceeds the machine's memory before anything starts."""
+
+
+def short_repr(v: Any) -> str:
+    """A bounded repr for error messages: a hostile sweep file's value may be huge (an alias bomb)."""
+    return _REPR.repr(v)
+
+
+_REPR = reprlib.Repr()
+_REPR.maxstring = _REPR.maxother = 80
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 6
+_REPR.maxlevel = 3
 
 
 def is_atari(env_id: str) -> bool:
@@ -202,7 +214,7 @@ class TrialConfig:
         if not isinstance(self.env_id, str) or not self.env_id:
             raise ConfigError("env_id", "must be a non-empty string")
         if self.hashing not in METHODS:
-            raise ConfigError("hashing", f"must be one of {', '.join(METHODS)}; got {self.hashing!r}")
+            raise ConfigError("hashing", f"must be one of {', '.join(METHODS)}; got {short_repr(self.hashing)}")
         _check_int("m", self.m, 1)
         _check_real("alpha", self.alpha, 0.0)
         _check_real("lambda_", self.lambda_, 0.0, 1.0)
@@ -227,19 +239,24 @@ class TrialConfig:
                 if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
                     raise ConfigError("high", f"each bound must be finite with high > low; got [{lo}, {hi}]")
         if self.traces not in TRACES:
-            raise ConfigError("traces", f"must be one of {', '.join(TRACES)}; got {self.traces!r}")
+            raise ConfigError("traces", f"must be one of {', '.join(TRACES)}; got {short_repr(self.traces)}")
         _check_real("trace_threshold", self.trace_threshold, 0.0, 1.0)
         if self.layout not in LAYOUTS:
-            raise ConfigError("layout", f"must be one of {', '.join(LAYOUTS)}; got {self.layout!r}")
+            raise ConfigError("layout", f"must be one of {', '.join(LAYOUTS)}; got {short_repr(self.layout)}")
         _check_int("max_episode_steps", self.max_episode_steps, 1)
         if self.max_steps is not None:
             _check_int("max_steps", self.max_steps, 1)
         if self.max_frames is not None:
             _check_int("max_frames", self.max_frames, 1)
         if self.protocol not in PROTOCOLS:
-            raise ConfigError("protocol", f"must be one of {', '.join(PROTOCOLS)}; got {self.protocol!r}")
+            raise ConfigError("protocol", f"must be one of {', '.join(PROTOCOLS)}; got {short_repr(self.protocol)}")
+        if not isinstance(self.env_kwargs, dict):
+            raise ConfigError("env_kwargs", f"must be a mapping; got {short_repr(self.env_kwargs)}")
+        if self.env_kwargs.get("render_mode") is not None:
+            # gymnasium builds a rendering env without complaint; it fails (or opens a window) mid-trial.
+            raise ConfigError("env_kwargs", "render_mode: a trial never renders; leave render_mode out")
         if self.path not in PATHS:
-            raise ConfigError("path", f"must be one of {', '.join(PATHS)}; got {self.path!r}")
+            raise ConfigError("path", f"must be one of {', '.join(PATHS)}; got {short_repr(self.path)}")
 
     @property
     def resolved_hash_seed(self) -> int:
@@ -307,14 +324,14 @@ def not_applicable(field_name: str, atari: bool) -> str | None:
 
 def _check_int(key: str, value: Any, lo: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise ConfigError(key, f"must be an integer; got {value!r}")
+        raise ConfigError(key, f"must be an integer; got {short_repr(value)}")
     if value < lo:
         raise ConfigError(key, f"must be >= {lo}; got {value}")
 
 
 def _check_real(key: str, value: Any, lo: float, hi: float | None = None) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ConfigError(key, f"must be a number; got {value!r}")
+        raise ConfigError(key, f"must be a number; got {short_repr(value)}")
     if not math.isfinite(value) or value < lo or (hi is not None and value > hi):
         bound = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
         raise ConfigError(key, f"must be {bound}; got {value}")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import signal
 import sys
 
@@ -78,8 +79,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# A value such as -1.2,-0.07 (negative tile bounds).  argparse takes any token that starts with '-'
+# and is not a plain negative number for an option, and so refuses ``--low -1.2,-0.07``.
+_NEGATIVE_VALUES = re.compile(r"^-(\d|\.\d)[\d.eE+-]*(,[-+]?(\d|\.\d)[\d.eE+-]*)*$")
+
+
+def _join_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """``--low -1.2,-0.07`` -> ``--low=-1.2,-0.07``, for every option that takes a value."""
+    takes_value = set()
+    for action in parser._subparsers._group_actions[0].choices.values() if parser._subparsers else ():
+        for a in action._actions:
+            if a.option_strings and a.nargs is None and not isinstance(a, argparse._StoreConstAction):
+                takes_value.update(a.option_strings)
+    out: list[str] = []
+    for token in argv:
+        if out and out[-1] in takes_value and _NEGATIVE_VALUES.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(_join_negative_values(parser, sys.argv[1:] if argv is None else list(argv)))
     try:
         return int(args.func(args) or 0)
     except UsageError as err:
@@ -93,4 +116,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # ``python -m sweep.cli`` runs this file as __main__, a second copy of the module: the commands
+    # raise sweep.cli.UsageError, which only the canonical module's main() catches.
+    from sweep.cli import main as _main
+
+    sys.exit(_main())

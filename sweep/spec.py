@@ -31,6 +31,7 @@ from __future__ import annotations
 import difflib
 import itertools
 import math
+import os
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -40,6 +41,7 @@ from typing import Any
 import yaml
 
 from agents.config import (
+    BYTES_PER_WEIGHT,
     SETTINGS,
     ConfigError,
     TrialConfig,
@@ -47,7 +49,9 @@ from agents.config import (
     derive_seed,
     is_atari,
     not_applicable,
+    table_weights,
 )
+from agents.config import short_repr as _show
 
 __all__ = [
     "SpecError",
@@ -200,25 +204,106 @@ def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = Fal
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
+MAX_FILE_BYTES = 1 << 20
+"""A sweep file is at most 1 MiB: the paper's largest preset is 3 kB."""
+MAX_YAML_NODES = 100_000
+"""At most this many YAML values once aliases are expanded (a 584-byte alias bomb expands to 10^9)."""
+MAX_TRIALS = 100_000
+"""At most this many trials in one file: 15 times the paper-scale Mountain Car preset (6,400).  Checked
+before the grid is expanded, so a file asking for millions is refused at once."""
+
+
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep file; raises ``SpecError`` naming the key at fault."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        with p.open("rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
     except OSError as err:
         raise SpecError(str(path), f"cannot read the sweep file ({err.strerror or err})") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise SpecError("<file>", f"is larger than {MAX_FILE_BYTES:,} bytes; a sweep file is a few kB of settings")
+    try:
+        text = data.decode("utf-8-sig")  # a UTF-8 byte-order mark is harmless
+    except UnicodeDecodeError as err:
+        bom = " (it starts with a UTF-16 byte-order mark)" if data[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
+        raise SpecError(
+            "<file>", f"is not UTF-8 text{bom}: byte {data[err.start]:#04x} at offset {err.start}; save it as UTF-8"
+        ) from None
     return parse_spec(text, source=str(path))
+
+
+def _check_size(root: yaml.Node) -> None:
+    """Refuse a document whose aliases expand it beyond ``MAX_YAML_NODES`` values, or refer to themselves.
+
+    Composing is cheap (an alias is the same node object again); expanding is not, so the expanded
+    size is counted on the node graph, each distinct node once, before any value is constructed.
+    """
+    size: dict[int, int] = {}
+    on_path: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        ident = id(node)
+        if children_done:
+            on_path.discard(ident)
+            kids = _children(node)
+            size[ident] = 1 + sum(size[id(k)] for k in kids)
+            if size[ident] > MAX_YAML_NODES:
+                raise SpecError(
+                    f"line {node.start_mark.line + 1}",
+                    f"the file expands to more than {MAX_YAML_NODES:,} values (YAML aliases?); a sweep file "
+                    "is a few settings",
+                )
+            continue
+        if ident in size:
+            continue
+        if ident in on_path:
+            raise SpecError(f"line {node.start_mark.line + 1}", "a YAML alias refers to the value that contains it")
+        on_path.add(ident)
+        stack.append((node, True))
+        stack.extend((k, False) for k in _children(node) if id(k) not in size)
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
+def _load_yaml(text: str) -> Any:
+    loader = _Loader(text)
+    try:
+        root = loader.get_single_node()
+        if root is None:
+            return None
+        _check_size(root)
+        return loader.construct_document(root)
+    finally:
+        loader.dispose()
 
 
 def parse_spec(text: str | Mapping[str, Any], source: str | None = None) -> SweepSpec:
     """Validate a sweep file's text (or its already-parsed mapping) and expand it into trials."""
     if isinstance(text, str):
+        if len(text) > MAX_FILE_BYTES:
+            raise SpecError("<file>", f"is larger than {MAX_FILE_BYTES:,} bytes; a sweep file is a few kB of settings")
         try:
-            doc = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+            doc = _load_yaml(text)
+        except SpecError:
+            raise
         except yaml.MarkedYAMLError as err:
             mark = err.problem_mark
             where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "unknown position"
             raise SpecError("<yaml>", f"not valid YAML at {where}: {err.problem}") from None
+        except yaml.YAMLError as err:  # e.g. a control character, which the reader refuses
+            raise SpecError("<yaml>", f"not valid YAML: {' '.join(str(err).split())}") from None
+        except RecursionError:
+            raise SpecError("<yaml>", "values are nested too deeply") from None
+        except ValueError as err:  # e.g. an integer of more digits than Python converts
+            raise SpecError("<yaml>", f"a value cannot be read: {err}") from None
         raw_text = text
     else:
         doc = dict(text)
@@ -247,10 +332,10 @@ def _is_number(v: Any) -> bool:
 
 def _numbers(key: str, v: Any) -> tuple[float, ...]:
     if not isinstance(v, list) or not v:
-        raise SpecError(key, f"must be a non-empty list of numbers; got {v!r}")
+        raise SpecError(key, f"must be a non-empty list of numbers; got {_show(v)}")
     for i, x in enumerate(v):
         if not _is_number(x) or not math.isfinite(x):
-            raise SpecError(f"{key}[{i}]", f"must be a finite number; got {x!r}")
+            raise SpecError(f"{key}[{i}]", f"must be a finite number; got {_show(x)}")
     return tuple(float(x) for x in v)
 
 
@@ -271,7 +356,7 @@ class _Parser:
 
         name = doc.get("name")
         if not isinstance(name, str) or not name.strip():
-            raise SpecError("name", f"required: a non-empty string, the MLflow experiment name; got {name!r}")
+            raise SpecError("name", f"required: a non-empty string, the MLflow experiment name; got {_show(name)}")
         if name != name.strip() or len(name) > 200 or "'" in name:
             raise SpecError("name", "must have no surrounding spaces, no quote (') and at most 200 characters")
         seed = self._int("seed", 0, lo=0)
@@ -283,7 +368,7 @@ class _Parser:
             every = self._int("episode_metrics_every", 1, lo=1)
         description = doc.get("description", "")
         if not isinstance(description, str):
-            raise SpecError("description", f"must be a string; got {description!r}")
+            raise SpecError("description", f"must be a string; got {_show(description)}")
 
         self._env(doc.get("env"))
         given_kind = self._features(doc.get("features", {}))
@@ -296,6 +381,7 @@ class _Parser:
         for key in ("hashing", "m", "alpha"):
             if key not in self.fixed and key not in self.axes and any(key not in c for c in cases):
                 raise SpecError(key, "required: give it at the top level or in every entry of cases")
+        self._check_count(cases, trials)
         out = self._expand(cases, seed, trials)
         return SweepSpec(
             name=name,
@@ -310,10 +396,22 @@ class _Parser:
             text=text,
         )
 
+    def _check_count(self, cases: list[dict[str, tuple[Any, str]]], trials: int) -> None:
+        """Refuse a file of more than ``MAX_TRIALS`` trials before expanding it."""
+        cells = sum(math.prod(len(self.axes[k]) for k in GRID_KEYS if k in self.axes and k not in c) for c in cases)
+        if cells * trials > MAX_TRIALS:
+            axes = " x ".join(f"{len(v)} {k}" for k, v in self.axes.items())
+            raise SpecError(
+                "trials",
+                f"the file asks for {cells * trials:,} trials ({cells:,} grid cells ({axes or 'no axes'}; "
+                f"{len(cases)} cases) x {trials:,} trials), more than the {MAX_TRIALS:,} one sweep may have; "
+                "split it into several sweeps",
+            )
+
     def _int(self, key: str, default: int, lo: int) -> int:
         v = self.doc.get(key, default)
         if not _is_int(v):
-            raise SpecError(key, f"must be an integer; got {v!r}")
+            raise SpecError(key, f"must be an integer; got {_show(v)}")
         if v < lo:
             raise SpecError(key, f"must be >= {lo}; got {v}")
         return v
@@ -322,7 +420,7 @@ class _Parser:
         if env is None:
             raise SpecError("env", "required: a mapping with at least an id, e.g. {id: MountainCar-v0}")
         if not isinstance(env, Mapping):
-            raise SpecError("env", f"must be a mapping such as {{id: MountainCar-v0}}; got {env!r}")
+            raise SpecError("env", f"must be a mapping such as {{id: MountainCar-v0}}; got {_show(env)}")
         for key in env:
             if key not in _ENV_KEYS:
                 raise _unknown(str(key), _ENV_KEYS, "env.")
@@ -337,13 +435,15 @@ class _Parser:
         if features is None:
             features = {}
         if not isinstance(features, Mapping):
-            raise SpecError("features", f"must be a mapping such as {{kind: tiles, tilings: 10}}; got {features!r}")
+            raise SpecError(
+                "features", f"must be a mapping such as {{kind: tiles, tilings: 10}}; got {_show(features)}"
+            )
         for key in features:
             if key not in _FEATURE_KEYS:
                 raise _unknown(str(key), _FEATURE_KEYS, "features.")
         kind = features.get("kind")
         if kind is not None and kind not in FEATURE_KINDS:
-            raise SpecError("features.kind", f"must be one of {', '.join(FEATURE_KINDS)}; got {kind!r}")
+            raise SpecError("features.kind", f"must be one of {', '.join(FEATURE_KINDS)}; got {_show(kind)}")
         for key in ("tilings", "bins", "low", "high"):
             if key in features:
                 self._setting(f"features.{key}", features[key])
@@ -402,7 +502,7 @@ class _Parser:
                 v = self._value(f"{key}[{i}]", key, v)
                 marker = (type(v).__name__, v)
                 if marker in seen:
-                    raise SpecError(f"{key}[{i}]", f"repeats {key}[{seen[marker]}] ({v!r})")
+                    raise SpecError(f"{key}[{i}]", f"repeats {key}[{seen[marker]}] ({_show(v)})")
                 seen[marker] = i
                 axis.append((v, f"{key}[{i}]"))
             self.axes[key] = axis
@@ -422,7 +522,7 @@ class _Parser:
             raise SpecError(origin, hint)
         if key == "env.id":
             if not isinstance(v, str) or not v:
-                raise SpecError(origin, f"must be a gymnasium environment id (a string); got {v!r}")
+                raise SpecError(origin, f"must be a gymnasium environment id (a string); got {_show(v)}")
             _check_env_id(origin, v)
         elif key == "alpha" and _is_number(v):
             v = float(v)
@@ -430,7 +530,7 @@ class _Parser:
             if v is None:
                 v = {}
             if not isinstance(v, Mapping) or not all(isinstance(k, str) for k in v):
-                raise SpecError(origin, f"must be a mapping of keyword arguments for gymnasium.make; got {v!r}")
+                raise SpecError(origin, f"must be a mapping of keyword arguments for gymnasium.make; got {_show(v)}")
             v = dict(v)
         elif key == "features.bins":
             if isinstance(v, list):
@@ -440,7 +540,7 @@ class _Parser:
         elif key in ("features.low", "features.high"):
             v = None if v is None else _numbers(origin, v)
         elif key in _STRING_KEYS and not isinstance(v, str):
-            raise SpecError(origin, f"must be a string; got {v!r}")
+            raise SpecError(origin, f"must be a string; got {_show(v)}")
         return v
 
     def _cases(self, cases: Any) -> list[dict[str, tuple[Any, str]]]:
@@ -448,7 +548,7 @@ class _Parser:
             return [{}]
         if not isinstance(cases, list):
             raise SpecError(
-                "cases", f"must be a list of mappings such as {{hashing: standard, m: 1000}}; got {cases!r}"
+                "cases", f"must be a list of mappings such as {{hashing: standard, m: 1000}}; got {_show(cases)}"
             )
         if not cases:
             raise SpecError("cases", "is an empty list, which gives an empty grid")
@@ -456,7 +556,7 @@ class _Parser:
         for i, case in enumerate(cases):
             where = f"cases[{i}]"
             if not isinstance(case, Mapping) or not case:
-                raise SpecError(where, f"must be a non-empty mapping of settings; got {case!r}")
+                raise SpecError(where, f"must be a non-empty mapping of settings; got {_show(case)}")
             entry: dict[str, tuple[Any, str]] = {}
             for key, v in case.items():
                 if key == "env":
@@ -521,11 +621,87 @@ def _origin_for(cell: dict[str, tuple[Any, str]], message: str) -> str:
     return "<settings>"
 
 
+_ATARI_ACTIONS = 18  # the paper's protocol gives the agent all 18 actions of the ALE
+
+
+def machine_memory() -> int:
+    """Bytes of memory here: the physical memory, or the cgroup's limit if that is lower."""
+    total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    for limit in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            text = Path(limit).read_text().strip()
+        except OSError:
+            continue
+        if text.isdigit():
+            total = min(total, int(text))
+    return total
+
+
+def trial_memory(config: TrialConfig) -> dict[str, int]:
+    """An estimate of a trial's memory, in bytes, by the ``TrialConfig`` field that drives each part.
+
+    ``m``: the table, m x actions (``hashing`` when ``none``: the full vector) x
+    ``agents.config.BYTES_PER_WEIGHT``; ``tilings``: the tile coder's offsets; ``episodes``: the
+    per-episode returns and lengths.  It builds no environment beyond reading its spaces.
+    """
+    if is_atari(config.env_id):
+        from features.atari import FEATURE_SPACE_SIZE
+
+        n_actions, n_features, tilings, dims = _ATARI_ACTIONS, FEATURE_SPACE_SIZE, 0, 0
+    else:
+        from agents.envs import env_spec
+
+        spec = env_spec(config)
+        n_actions, dims = spec.n_actions, int(spec.low.shape[0])
+        tilings = config.tilings or spec.tilings
+        bins = spec.bins if config.bins is None else config.bins
+        bins = [int(b) for b in bins] if isinstance(bins, tuple | list) else [int(bins)] * dims
+        n_features = tilings * math.prod(bins)
+    weights = table_weights(config.hashing, config.m, config.layout, n_features, n_actions)
+    return {
+        "hashing" if config.hashing == "none" else "m": weights * BYTES_PER_WEIGHT,
+        "tilings": tilings * max(dims, 1) * 8 * 4,
+        "episodes": (config.episodes + config.eval_episodes) * 16,
+    }
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if n < 1000 or unit == "PB":
+            return f"{n:,.0f} {unit}" if unit == "B" else f"{n:,.1f} {unit}"
+        n /= 1000
+    raise AssertionError("unreachable")
+
+
+def check_memory(config: TrialConfig, available: int | None = None) -> None:
+    """Raise ConfigError, naming the setting at fault, if one trial would need more than the machine has.
+
+    Each trial running at once holds its own table; this checks one trial against the whole memory
+    of the machine that validates (on a cluster, the driver's), so it refuses what can never run.
+    """
+    parts = trial_memory(config)
+    need = sum(parts.values())
+    have = machine_memory() if available is None else available
+    if need <= have:
+        return
+    key = max(parts, key=parts.__getitem__)
+    if key in ("m", "hashing"):
+        per = "" if config.layout == "shared" and config.hashing != "none" else " x actions"
+        what = f"m = {config.m:,}{per}" if key == "m" else "the full feature vector (hashing none)"
+        why = f"its table of {what} needs {_bytes(parts[key])} at {BYTES_PER_WEIGHT} bytes a weight"
+    elif key == "tilings":
+        why = f"{config.tilings:,} tilings need {_bytes(parts[key])}"
+    else:
+        why = f"{config.episodes + config.eval_episodes:,} episodes of results need {_bytes(parts[key])}"
+    raise ConfigError(key, f"a trial would need about {_bytes(need)}: {why}; this machine has {_bytes(have)}")
+
+
 def _runnable(cell: dict[str, tuple[Any, str]], config: TrialConfig) -> None:
-    """Ask the learner whether a cell's configuration can run (bounds, env kwargs, ...), doing no work."""
+    """Ask the learner whether a cell's configuration can run (bounds, env kwargs, memory), doing no work."""
     from agents.trial import validate
 
     try:
+        check_memory(config)
         validate(config)
     except ConfigError as err:
         yaml_key = _YAML_KEY.get(err.key, err.key)
@@ -556,4 +732,4 @@ def _check_env_id(origin: str, env_id: str) -> None:
     if env_id not in _ENV_IDS:
         close = difflib.get_close_matches(env_id, sorted(_ENV_IDS), n=1)
         hint = f"; did you mean {close[0]}?" if close else ""
-        raise SpecError(origin, f"unknown environment id {env_id!r} (not in the gymnasium registry){hint}")
+        raise SpecError(origin, f"unknown environment id {_show(env_id)} (not in the gymnasium registry){hint}")

@@ -94,12 +94,19 @@ def config_from_args(args: argparse.Namespace) -> TrialConfig:
 
 def run(args: argparse.Namespace) -> int:
     from agents.trial import run_trial, validate
+    from sweep.spec import check_memory
 
     try:
         config = config_from_args(args)
+        check_memory(config)
         validate(config)
     except ConfigError as err:
         args._parser.error(f"{flag(err.key)}: {err.reason}")
+    except Exception as err:  # gymnasium.make refusing the env or its kwargs, or a missing dependency
+        # One line, as for any bad argument: the environment is the user's input, not our bug.
+        what = "--env-kwarg" if config.env_kwargs else "--env"
+        reason = " ".join(str(err).split())
+        args._parser.error(f"{what}: {config.env_id} cannot be built: {type(err).__name__}: {reason}")
     bar = None if args.json else _Bar(sys.stderr)
     result = run_trial(config, progress=bar)
     if bar is not None:

@@ -52,10 +52,11 @@ def test_bad_arguments_exit_2_with_one_line_naming_the_argument(args, flag):
 
 
 def _config(*args: str):
-    from sweep.cli import build_parser
+    from sweep.cli import _join_negative_values, build_parser
     from sweep.trial_cmd import config_from_args
 
-    return config_from_args(build_parser().parse_args(["trial", *args]))
+    parser = build_parser()
+    return config_from_args(parser.parse_args(_join_negative_values(parser, ["trial", *args])))
 
 
 def test_flags_set_the_trial_config_and_leave_the_rest_at_its_defaults():
@@ -75,6 +76,13 @@ def test_flags_set_the_trial_config_and_leave_the_rest_at_its_defaults():
         (["--env", "ALE/Pong-v5", "--max-episode-steps", "100"], "--max-episode-steps"),
         (["--max-frames", "1000"], "--max-frames"),
         (["--trace-threshold", "-1"], "--trace-threshold"),
+        # A table of 10^9 weights x 3 actions at 48 bytes: refused before anything is allocated.
+        (["--m", "1000000000"], "--m"),
+        # Environments gymnasium cannot build: one line, not a traceback.
+        (["--env", "CartPole-v1", "--low", "-1,-1,-1,-1", "--high", "1,1,1,1", "--env-kwarg", "bogus=1"],
+         "--env-kwarg"),
+        (["--env", "CartPole-v1", "--low", "-1,-1,-1,-1", "--high", "1,1,1,1", "--env-kwarg", "render_mode=human"],
+         "--env-kwarg"),
     ],
 )
 def test_settings_the_learner_would_ignore_are_refused(args, flag):
@@ -82,3 +90,29 @@ def test_settings_the_learner_would_ignore_are_refused(args, flag):
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and flag in lines[0], p.stderr
+
+
+def test_an_env_whose_dependencies_are_missing_is_one_line_naming_env():
+    """CarRacing needs Box2D, which the project does not install."""
+    pytest.importorskip("gymnasium")
+    try:
+        import Box2D  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        pytest.skip("Box2D is installed here")
+    p = sweep("trial", "--env", "CarRacing-v3", "--episodes", "1")
+    assert p.returncode == 2
+    (line,) = p.stderr.strip().splitlines()
+    assert "--env: CarRacing-v3 cannot be built: DependencyNotInstalled" in line
+
+
+def test_negative_bounds_as_the_usage_line_writes_them():
+    """``--low -1.2,-0.07``: a separate value that starts with a minus sign."""
+    c = _config("--low", "-1.2,-0.07", "--high", "0.6,0.07", "--alpha", "0.1")
+    assert (c.low, c.high, c.alpha) == ((-1.2, -0.07), (0.6, 0.07), 0.1)
+    from sweep.cli import _join_negative_values, build_parser
+
+    # A flag that takes no value is left alone, and so is a value that is not a number list.
+    assert _join_negative_values(build_parser(), ["trial", "--json", "-1"]) == ["trial", "--json", "-1"]
+    assert _join_negative_values(build_parser(), ["trial", "--env", "-x"]) == ["trial", "--env", "-x"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import textwrap
 from pathlib import Path
 
@@ -420,3 +421,95 @@ def test_trial_keys_that_pin_case_settings_are_unchanged():
         "env_id=MountainCar-v0,hashing=standard,m=50,alpha=0.5,lambda=0.0,epsilon=0.1,traces=replacing,"
         "layout=shared,trial=0"
     )
+
+
+# ------------------------------------------------------------------------- hostile or huge files
+
+# 584 bytes that expand to 9^9 (387 million) values: each level lists the previous one 9 times.
+_BOMB = "".join(
+    f"{a}: &{a} [{', '.join(['*' + p] * 9 if p else ['x'] * 9)}]\n"
+    for p, a in zip(["", *"abcdefgh"], "abcdefghi", strict=True)
+)
+_HOSTILE = {
+    "alias-bomb": ("name: x\n" + _BOMB, "line", "expands to more than 100,000 values"),
+    "alias-bomb-in-bins": (
+        MINIMAL.replace("features: {kind: tiles, tilings: 10, bins: 9}\n", "") + _BOMB + "features: {bins: *i}\n",
+        "line",
+        "expands to more than",
+    ),
+    "recursive-alias": (MINIMAL + "description: &r [*r]\n", "line", "refers to the value that contains it"),
+    "ten-million-trials": (_mutate(trials=10_000_000), "trials", "10,000,000 trials"),
+    "grid-of-millions": (
+        _mutate(m="[" + ",".join(map(str, range(1, 3001))) + "]", alpha="[" + ",".join(
+            str(i / 1e4) for i in range(1, 3001)) + "]"),
+        "trials",
+        "36,000,000 trials",
+    ),
+    "m-2-to-the-40": (_mutate(m=2**40), "m", "48 bytes a weight"),
+    "hashing-none-1e12-features": (
+        _mutate(hashing="none", features="{kind: tiles, tilings: 1000, bins: 1000000}"), "hashing", "full feature"),
+    "a-trillion-tilings": (_mutate(features="{tilings: 1000000000000}"), "features.tilings", "tilings need"),
+    "deep-nesting": ("name: " + "[" * 20000 + "]" * 20000 + "\n", "<yaml>", "nested too deeply"),
+    "5000-digit-integer": (MINIMAL.replace("seed: 0", "seed: " + "9" * 5000), "<yaml>", "digits"),
+    "nul-character": (MINIMAL + "description: a\x00b\n", "<yaml>", "not valid YAML"),
+}
+
+
+def _run_limited(args: list[str], tmp_path: Path):
+    """``sweep ...`` in a real process capped at 3 GB of address space, so that a regression fails, not swaps."""
+    import resource
+    import subprocess
+    import sys
+
+    def cap() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+
+    env = {**os.environ, "PYTHONPATH": str(REPO)}  # this checkout, from a working directory outside it
+    return subprocess.run([sys.executable, "-m", "sweep.cli", *args], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path, env=env, preexec_fn=cap)
+
+
+@pytest.mark.parametrize("case", list(_HOSTILE))
+def test_hostile_files_exit_2_at_once_with_bounded_memory_and_no_store(tmp_path, case):
+    text, key, reason = _HOSTILE[case]
+    f = tmp_path / "hostile.yaml"
+    f.write_text(text)
+    p = _run_limited(["run", str(f), "--tracking-uri", f"sqlite:///{tmp_path / 'store.db'}"], tmp_path)
+    assert p.returncode == 2, p.stderr[-2000:]
+    (line,) = p.stderr.strip().splitlines()
+    assert line.startswith(f"sweep run: {f}: {key}") and reason in line and len(line) < 600, line
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["hostile.yaml"]
+
+
+@pytest.mark.parametrize(
+    ("data", "reason"),
+    [
+        (MINIMAL.encode("utf-16"), "UTF-16 byte-order mark"),
+        ((MINIMAL + "description: caf\xe9\n").encode("latin-1"), "byte 0xe9"),
+        (b"name: x\n" + b"#" * (2 << 20), "larger than"),
+    ],
+    ids=["utf-16", "latin-1", "3-MB"],
+)
+def test_files_that_are_not_small_utf8_text_are_refused(tmp_path, data, reason):
+    f = tmp_path / "f.yaml"
+    f.write_bytes(data)
+    with pytest.raises(SpecError) as info:
+        load_spec(f)
+    assert info.value.key == "<file>" and reason in info.value.reason
+    f.write_bytes(b"\xef\xbb\xbf" + MINIMAL.encode())  # a UTF-8 byte-order mark is fine
+    assert load_spec(f).name == "mc-quick"
+
+
+def test_the_memory_check_counts_actions_layout_and_the_full_vector():
+    """The estimate follows the learner's table: m x actions (per_action), m (shared), features x actions (none)."""
+    from agents.config import BYTES_PER_WEIGHT, ConfigError, TrialConfig
+    from sweep.spec import check_memory, trial_memory
+
+    per_action = trial_memory(TrialConfig(m=1000))["m"]
+    assert per_action == 1000 * 3 * BYTES_PER_WEIGHT  # Mountain Car has 3 actions
+    assert trial_memory(TrialConfig(m=1000, layout="shared"))["m"] == 1000 * BYTES_PER_WEIGHT
+    assert trial_memory(TrialConfig(hashing="none"))["hashing"] == 10 * 9 * 9 * 3 * BYTES_PER_WEIGHT
+    check_memory(TrialConfig(m=1000), available=per_action + 10**6)
+    with pytest.raises(ConfigError) as info:
+        check_memory(TrialConfig(m=1000), available=per_action - 1)
+    assert info.value.key == "m"
