@@ -14,7 +14,7 @@ import re
 import signal
 import sys
 
-COMMANDS = ("sweep.trial_cmd", "sweep.run_cmd", "sweep.report_cmd", "sweep.bias_cmd")
+COMMANDS = ("sweep.trial_cmd", "sweep.run_cmd", "sweep.report_cmd", "sweep.bias_cmd", "sweep.theory_cmd")
 
 
 class UsageError(Exception):

@@ -1,0 +1,1 @@
+"""Experiments that measure the learner against theory (no Ray, no MLflow): ``experiments.theory``."""
