@@ -39,7 +39,15 @@ import numpy as np
 from agents.avatar import AvatarLocator
 from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
 from agents.episodes import play_episodes, train_then_evaluate
-from agents.sarsa import AgentState, end_episode, end_traces, epsilon_greedy, make_agent_state, set_current, td_step
+from agents.sarsa import (
+    AgentState,
+    clear_traces,
+    end_episode,
+    epsilon_greedy,
+    make_agent_state,
+    make_current,
+    sarsa_step,
+)
 from features import atari as fa
 from features.hashing import Hasher, bucket, sign
 
@@ -182,9 +190,7 @@ class AtariBuffers(NamedTuple):
 
 
 @nb.njit(cache=True)
-def _q_per_action(agent, out_b, out_w, n, q):
-    n_actions = agent.n_actions
-    g = agent.g[0]
+def _q_per_action(b, tr, tg, g, n_actions, out_b, out_w, n, q):
     for a in range(n_actions):
         q[a] = 0.0
     for j in range(n):
@@ -192,19 +198,17 @@ def _q_per_action(agent, out_b, out_w, n, q):
         w = out_w[j]
         for a in range(n_actions):
             i = row + a
-            q[a] += w * (agent.base[i] + agent.trace[i] * g - agent.trace_g[i])
+            q[a] += w * (b[i] + tr[i] * g - tg[i])
 
 
 @nb.njit(cache=True)
-def _q_shared(agent, params, ids, k, q):
-    n_actions = agent.n_actions
-    g = agent.g[0]
-    for a in range(n_actions):
+def _q_shared(b, tr, tg, g, s, params, ids, k, q):
+    for a in range(s.n_actions):
         acc = 0.0
         for j in range(k):
-            key = ids[j] * n_actions + a
-            i = bucket(agent.method, params, agent.m, key)
-            acc += sign(agent.method, params, key) * (agent.base[i] + agent.trace[i] * g - agent.trace_g[i])
+            key = ids[j] * s.n_actions + a
+            i = bucket(s.method, params, s.m, key)
+            acc += sign(s.method, params, key) * (b[i] + tr[i] * g - tg[i])
         q[a] = acc
 
 
@@ -215,31 +219,33 @@ def atari_step(agent, params, buf, first, reward, screen, av_row, av_col, q, rng
     The TD step is ``agents.sarsa.td_step``, the same as on every other path; phi~(s, a) is
     aggregated by bucket (n entries for k active features), and alpha is divided by k.
     """
-    n_actions = agent.n_actions
-    method, m = agent.method, agent.m
+    b, tr, tg, v, s = agent.base, agent.trace, agent.trace_g, agent.status[0], agent.settings
+    n_actions = s.n_actions
+    method, m = s.method, s.m
     feat_b, feat_w = buf.feat_b, buf.feat_w
-    if agent.shared:
+    if s.shared:
         prev, codes, counts, dirty, scratch = buf.ext
         fa.update_tiles(screen, prev, codes, counts, dirty, scratch)
         k = fa.emit_ids(codes, counts, av_row, av_col, buf.feat_ids)
         n = k
-        _q_shared(agent, params, buf.feat_ids, k, q)
+        _q_shared(b, tr, tg, v.g, s, params, buf.feat_ids, k, q)
     else:
         k, n = hashed_state(screen, av_row, av_col, buf.ext, buf.cache, method, params, m, buf.pos, feat_b, feat_w)
-        _q_per_action(agent, feat_b, feat_w, n, q)
-    a = epsilon_greedy(q, n_actions, agent.epsilon, rng)
+        _q_per_action(b, tr, tg, v.g, n_actions, feat_b, feat_w, n, q)
+    a = epsilon_greedy(q, n_actions, s.epsilon, rng)
     for j in range(n):
-        if agent.shared:
+        if s.shared:
             key = buf.feat_ids[j] * n_actions + a
             feat_b[j] = bucket(method, params, m, key)
             feat_w[j] = sign(method, params, key)
         else:
             feat_b[j] = feat_b[j] * n_actions + a
     if first:
-        end_traces(agent)  # a cut (not terminal) episode leaves traces behind
-        set_current(agent, feat_b, feat_w, n, k, a, q[a])
+        clear_traces(b, tr, tg, agent.live, agent.slot, v)  # a cut (not terminal) episode leaves traces behind
+        make_current(agent.cur_idx, agent.cur_sgn, v, feat_b, feat_w, n, k, a, q[a])
     else:
-        q[a] = td_step(agent, reward, feat_b, feat_w, n, k, a, q[a])
+        q[a] = sarsa_step(b, tr, tg, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn, v, s, reward, feat_b, feat_w,
+                          n, k, a, q[a])
     return a
 
 
@@ -281,10 +287,10 @@ class AtariAgent:
 
     @property
     def diverged(self) -> bool:
-        return bool(self.state.diverged[0])
+        return bool(self.state.status[0]["diverged"])
 
     def set_learning(self, on: bool) -> None:
-        self.state.learning[0] = on and self.state.alpha > 0 and not self.diverged
+        self.state.status[0]["learning"] = on and self.state.settings.alpha > 0 and not self.diverged
 
     def _call(self, first: bool, reward: float, screen: np.ndarray, avatar: tuple[int, int] | None) -> int:
         row, col = avatar if avatar is not None else (-1, -1)

@@ -18,7 +18,7 @@ import numba as nb
 import numpy as np
 
 from agents import dynamics
-from agents.sarsa import begin_episode, end_episode, step
+from agents.sarsa import clear_traces, greedy, hash_into, make_current, sarsa_end, sarsa_step
 from features.tiles import tile_ids
 
 __all__ = ["MOUNTAIN_CAR", "ACROBOT", "run_episodes"]
@@ -76,8 +76,13 @@ def run_episodes(
       returns, lengths: float64[n] / int64[n] outputs.
     """
     low, high, inv_width, offsets, strides, bins = tiles
+    # The state's arrays, unpacked once: the per-step kernels take them one by one (see agents.sarsa).
+    b, tr, tg, lv, sl, ci, cs = agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.cur_idx, \
+        agent.cur_sgn
+    v, s = agent.status[0], agent.settings
+    params, tab_b, tab_s = hsh.params, hsh.buckets, hsh.signs
     k = offsets.shape[0]
-    n_actions = agent.n_actions
+    n_actions = s.n_actions
     obs = np.zeros(low.shape[0], dtype=np.float64)
     ids = np.zeros(k, dtype=np.int64)
     idx = np.zeros((n_actions, k), dtype=np.int64)
@@ -90,10 +95,14 @@ def run_episodes(
     while ep < n:
         state[:] = starts[ep]
         draws_before = rng[0]
-        learning_before = agent.learning[0]
+        learning_before = v.learning
+        # begin_episode, written out over the unpacked state
+        clear_traces(b, tr, tg, lv, sl, v)
         _observe(env, state, obs, True)
         tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
-        a = begin_episode(agent, hsh, ids, k, idx, sgn, q, rng)
+        hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
+        a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
+        make_current(ci, cs, v, idx[a], sgn[a], k, k, a, q[a])
         ret = 0.0
         t = 0
         cut = False  # stopped by the step budget: not a finished episode
@@ -102,18 +111,21 @@ def run_episodes(
             ret += r
             t += 1
             if terminated:
-                end_episode(agent, r)
+                sarsa_end(b, tr, tg, lv, sl, ci, cs, v, s, r)
                 break
             _observe(env, state, obs, False)
             tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
-            a = step(agent, hsh, r, ids, k, idx, sgn, q, rng)
-            if t >= max_episode_steps or agent.diverged[0]:
+            # step, written out over the unpacked state
+            hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
+            a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
+            q[a] = sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, r, idx[a], sgn[a], k, k, a, q[a])
+            if t >= max_episode_steps or v.diverged:
                 break
             if 0 <= step_budget <= total + t:
                 cut = True
                 break
         total += t
-        if agent.diverged[0] or cut:
+        if v.diverged or cut:
             return ep, total
         returns[ep] = ret
         lengths[ep] = t

@@ -59,8 +59,8 @@ import numpy as np
 from features.hashing import Hasher, bucket, sign
 
 __all__ = [
-    "AgentState", "Hashing", "SarsaAgent", "DIVERGENCE_LIMIT", "ORIGIN_SPAN", "TABULATE_LIMIT", "LAYOUT_CODES",
-    "make_agent_state", "tabulate", "td_update", "td_step", "end_traces", "q_value", "weight", "weights",
+    "AgentState", "Settings", "STATUS", "Hashing", "SarsaAgent", "DIVERGENCE_LIMIT", "ORIGIN_SPAN", "TABULATE_LIMIT",
+    "LAYOUT_CODES", "make_agent_state", "tabulate", "td_update", "td_step", "end_traces", "q_value", "weights",
     "begin_episode", "step", "end_episode", "epsilon_greedy", "hash_features",
 ]
 
@@ -72,45 +72,54 @@ The cancellation error in ``P_i G - R_i`` scales with it (about 2^12 * 2^-53 of 
 LAYOUT_CODES = {"per_action": 0, "shared": 1}
 
 
-class AgentState(NamedTuple):
-    """Everything a SARSA(lambda) agent carries between steps; the kernels take it whole.
+class Settings(NamedTuple):
+    """An agent's fixed settings (scalars only, so that numba passes them for free)."""
 
-    The weight table (``size`` = m * n_actions per_action, m shared): theta_i = base_i + trace_i * g - trace_g_i.
-    One-element arrays are the mutable scalars (numba tuples are immutable).
-    """
-
-    # The table: theta = base + trace * g - trace_g, elementwise (see the module docstring).
-    base: np.ndarray  # float64[size]
-    trace: np.ndarray  # float64[size]: P_i; the explicit trace under a threshold
-    trace_g: np.ndarray  # float64[size]: R_i
-    live: np.ndarray  # int64[size]: the buckets whose trace is non-zero, densely
-    slot: np.ndarray  # int64[size]: a bucket's position in ``live``, -1 if not live
-    n_live: np.ndarray  # int64[1]
-    # The deferred update's clock: g = G(t) since the origin, scale = c^-(t - origin), unscale = 1 / scale.
-    g: np.ndarray  # float64[1]
-    scale: np.ndarray  # float64[1]
-    unscale: np.ndarray  # float64[1]
-    # phi~(s_t, a_t), the features the next update runs along, aggregated or not.
-    cur_idx: np.ndarray  # int64[max_active]
-    cur_sgn: np.ndarray  # float64[max_active]
-    n_entries: np.ndarray  # int64[1]: entries of cur_idx/cur_sgn in use
-    n_active: np.ndarray  # int64[1]: k, active features of phi(s_t), which alpha is divided by
-    action: np.ndarray  # int64[1]: a_t
-    q_current: np.ndarray  # float64[1]: Q(s_t, a_t) under the current weights
-    learning: np.ndarray  # bool[1]: alpha > 0, not diverged, not evaluating
-    diverged: np.ndarray  # bool[1]
-    # Settings, fixed for a trial.
-    method: int
+    method: int  # features.hashing code
     m: int
-    shared: bool
+    shared: bool  # layout "shared" (one table of m) rather than "per_action"
     n_actions: int
     replacing: bool
     alpha: float
     gamma: float
     decay: float  # c = gamma * lambda
     epsilon: float
-    trace_threshold: float
+    trace_threshold: float  # 0: exact traces; > 0: the opt-in cut-off
     divergence_limit: float
+
+
+STATUS = np.dtype([
+    ("g", np.float64),  # G(t) since the origin
+    ("scale", np.float64),  # c^-(t - origin), the weight a feature added now gets in P
+    ("unscale", np.float64),  # 1 / scale
+    ("n_live", np.int64),  # entries of ``live``
+    ("n_entries", np.int64),  # entries of cur_idx / cur_sgn in use
+    ("n_active", np.int64),  # k, active features of phi(s_t), which alpha is divided by
+    ("action", np.int64),  # a_t
+    ("q_current", np.float64),  # Q(s_t, a_t) under the current weights
+    ("learning", np.bool_),  # alpha > 0, not diverged, not evaluating
+    ("diverged", np.bool_),
+])
+"""The agent's mutable scalars, as the fields of a one-element record array: a numba record is a
+plain pointer, mutable by name, and costs nothing to pass."""
+
+
+class AgentState(NamedTuple):
+    """Everything a SARSA(lambda) agent carries between steps.
+
+    theta_i = base_i + trace_i * status.g - trace_g_i over the table of ``size`` = m * n_actions
+    (per_action) or m (shared) weights.
+    """
+
+    base: np.ndarray  # float64[size]
+    trace: np.ndarray  # float64[size]: P_i; the explicit trace under a threshold
+    trace_g: np.ndarray  # float64[size]: R_i
+    live: np.ndarray  # int64[size]: the buckets whose trace is non-zero, densely
+    slot: np.ndarray  # int64[size]: a bucket's position in ``live``, -1 if not live
+    cur_idx: np.ndarray  # int64[max_active]: phi~(s_t, a_t), which the next update runs along
+    cur_sgn: np.ndarray  # float64[max_active]
+    status: np.ndarray  # STATUS[1]
+    settings: Settings
 
 
 class Hashing(NamedTuple):
@@ -120,6 +129,12 @@ class Hashing(NamedTuple):
     buckets: np.ndarray  # int64[n_keys], h of every key, or empty
     signs: np.ndarray  # float64[n_keys], xi of every key, or empty
 
+
+# How the kernels are written.  numba increfs every array of a tuple that is passed to an inlined
+# function, and inside a loop that costs more than the arithmetic (measured: 1.6 us of a 2 us step).
+# So the kernels that run per step take the state's arrays one by one (``b, tr, tg, lv, sl, ci, cs``:
+# base, trace, trace_g, live, slot, cur_idx, cur_sgn), its status record ``v`` and its settings ``s``;
+# the tuple-level functions below them unpack an AgentState once and call them.
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -151,53 +166,46 @@ def rand_below(rng, n):
 
 
 @nb.njit(cache=True, inline="always")
-def hash_features(agent, hsh, ids, k, idx, sgn):
+def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
     """Hashed features of every action for the k active state-feature ids: fills idx[a, :k], sgn[a, :k].
 
     Eq. (3)/(4): component i of phi~(s, a) is the sum of sgn[a, j] over j with idx[a, j] = i.
-    Non-empty ``hsh`` tables hold h and xi of every key of a small feature space, computed once per
-    trial (``tabulate``), and replace the arithmetic.
+    Non-empty tables ``tab_b``/``tab_s`` hold h and xi of every key of a small feature space,
+    computed once per trial (``tabulate``), and replace the arithmetic.
     """
-    n_actions = agent.n_actions
-    tabulated = hsh.buckets.shape[0] > 0
-    if not agent.shared:
+    n_actions = s.n_actions
+    tabulated = tab_b.shape[0] > 0
+    if not s.shared:
         for j in range(k):
             if tabulated:
-                b = hsh.buckets[ids[j]]
-                s = hsh.signs[ids[j]]
+                b = tab_b[ids[j]]
+                x = tab_s[ids[j]]
             else:
-                b = bucket(agent.method, hsh.params, agent.m, ids[j])
-                s = sign(agent.method, hsh.params, ids[j])
+                b = bucket(s.method, params, s.m, ids[j])
+                x = sign(s.method, params, ids[j])
             row = b * n_actions
             for a in range(n_actions):
                 idx[a, j] = row + a
-                sgn[a, j] = s
+                sgn[a, j] = x
     else:
         for a in range(n_actions):
             for j in range(k):
                 key = ids[j] * n_actions + a
                 if tabulated:
-                    idx[a, j] = hsh.buckets[key]
-                    sgn[a, j] = hsh.signs[key]
+                    idx[a, j] = tab_b[key]
+                    sgn[a, j] = tab_s[key]
                 else:
-                    idx[a, j] = bucket(agent.method, hsh.params, agent.m, key)
-                    sgn[a, j] = sign(agent.method, hsh.params, key)
+                    idx[a, j] = bucket(s.method, params, s.m, key)
+                    sgn[a, j] = sign(s.method, params, key)
 
 
 @nb.njit(cache=True, inline="always")
-def weight(agent, i):
-    """theta_i under the deferred update."""
-    return agent.base[i] + agent.trace[i] * agent.g[0] - agent.trace_g[i]
-
-
-@nb.njit(cache=True, inline="always")
-def q_value(agent, idx, sgn, n):
-    """Q(s, a) = theta . phi~(s, a), summed over the n entries of (idx, sgn)."""
-    g = agent.g[0]
+def q_of(b, tr, tg, g, idx, sgn, n):
+    """theta . phi~ over the n entries of (idx, sgn), with theta = b + tr * g - tg."""
     q = 0.0
     for j in range(n):
         i = idx[j]
-        q += sgn[j] * (agent.base[i] + agent.trace[i] * g - agent.trace_g[i])
+        q += sgn[j] * (b[i] + tr[i] * g - tg[i])
     return q
 
 
@@ -224,212 +232,258 @@ def epsilon_greedy(q, n_actions, epsilon, rng):
 
 
 @nb.njit(cache=True, inline="always")
-def _materialise(agent, i, g):
-    """Fold bucket i's deferred updates into base; its trace is left to the caller."""
-    agent.base[i] += agent.trace[i] * g - agent.trace_g[i]
-    agent.trace_g[i] = 0.0
-
-
-@nb.njit(cache=True, inline="always")
-def _drop(agent, p):
-    """Remove live entry p (swap-remove keeps the list dense)."""
-    n = agent.n_live[0] - 1
-    agent.slot[agent.live[p]] = -1
-    if p < n:
-        agent.live[p] = agent.live[n]
-        agent.slot[agent.live[p]] = p
-    agent.n_live[0] = n
+def greedy(b, tr, tg, v, s, idx, sgn, k, rng, q):
+    """Q(s, .) of hashed features idx/sgn [n_actions, k] into q, and the epsilon-greedy action."""
+    for a in range(s.n_actions):
+        q[a] = q_of(b, tr, tg, v.g, idx[a], sgn[a], k)
+    return epsilon_greedy(q, s.n_actions, s.epsilon, rng)
 
 
 @nb.njit(cache=True)
-def move_origin(agent):
+def _move_origin(b, tr, tg, lv, sl, v):
     """Materialise every live bucket and restart the clock; each trace carries over as c * e_i(t - 1)."""
-    g = agent.g[0]
-    unscale = agent.unscale[0]
+    g = v.g
+    unscale = v.unscale
+    n = v.n_live
     p = 0
-    while p < agent.n_live[0]:
-        i = agent.live[p]
-        _materialise(agent, i, g)
-        carried = agent.trace[i] * unscale
-        agent.trace[i] = carried
+    while p < n:
+        i = lv[p]
+        b[i] += tr[i] * g - tg[i]
+        tg[i] = 0.0
+        carried = tr[i] * unscale
+        tr[i] = carried
         if carried == 0.0:  # underflowed (or cancelled) to exactly zero: no longer a trace
-            _drop(agent, p)
+            n -= 1
+            sl[i] = -1
+            if p < n:
+                lv[p] = lv[n]
+                sl[lv[p]] = p
         else:
             p += 1
-    agent.g[0] = 0.0
-    agent.scale[0] = 1.0
-    agent.unscale[0] = 1.0
+    v.n_live = n
+    v.g = 0.0
+    v.scale = 1.0
+    v.unscale = 1.0
 
 
 @nb.njit(cache=True)
-def end_traces(agent):
+def clear_traces(b, tr, tg, lv, sl, v):
     """Episode end: materialise every live bucket and clear all traces (e = 0)."""
-    g = agent.g[0]
-    for p in range(agent.n_live[0]):
-        i = agent.live[p]
-        _materialise(agent, i, g)
-        agent.trace[i] = 0.0
-        agent.slot[i] = -1
-    agent.n_live[0] = 0
-    agent.g[0] = 0.0
-    agent.scale[0] = 1.0
-    agent.unscale[0] = 1.0
+    g = v.g
+    for p in range(v.n_live):
+        i = lv[p]
+        b[i] += tr[i] * g - tg[i]
+        tg[i] = 0.0
+        tr[i] = 0.0
+        sl[i] = -1
+    v.n_live = 0
+    v.g = 0.0
+    v.scale = 1.0
+    v.unscale = 1.0
 
 
 @nb.njit(cache=True, inline="always")
-def _go_live(agent, i):
-    if agent.slot[i] < 0:
-        n = agent.n_live[0]
-        agent.live[n] = i
-        agent.slot[i] = n
-        agent.n_live[0] = n + 1
-
-
-@nb.njit(cache=True, inline="always")
-def _update_deferred(agent, idx, sgn, n, step_size):
+def _update_deferred(b, tr, tg, lv, sl, v, s, idx, sgn, n, step_size):
     """e <- c e + phi~, theta <- theta + step_size e, as the deferred identity (module docstring)."""
-    if agent.scale[0] > ORIGIN_SPAN:
-        move_origin(agent)
-    g = agent.g[0]
-    scale = agent.scale[0]
-    if agent.replacing:
+    if v.scale > ORIGIN_SPAN:
+        _move_origin(b, tr, tg, lv, sl, v)
+    g = v.g
+    scale = v.scale
+    if s.replacing:
         # e_i <- phi~_i on the buckets phi~ touches: fold their past into base and restart their sums.
         for j in range(n):
             i = idx[j]
-            if agent.trace[i] != 0.0 or agent.trace_g[i] != 0.0:
-                _materialise(agent, i, g)
-                agent.trace[i] = 0.0
+            if tr[i] != 0.0 or tg[i] != 0.0:
+                b[i] += tr[i] * g - tg[i]
+                tg[i] = 0.0
+                tr[i] = 0.0
+    live = v.n_live  # a local, not the record field: stores to lv/sl would force it to be reloaded
     for j in range(n):
         i = idx[j]
-        _go_live(agent, i)
-        s = sgn[j] * scale
-        agent.trace[i] += s
-        agent.trace_g[i] += s * g
-    agent.g[0] = g + step_size * agent.unscale[0]
-    agent.scale[0] = scale / agent.decay
-    agent.unscale[0] *= agent.decay
+        if sl[i] < 0:
+            lv[live] = i
+            sl[i] = live
+            live += 1
+        x = sgn[j] * scale
+        tr[i] += x
+        tg[i] += x * g
+    v.n_live = live
+    v.g = g + step_size * v.unscale
+    v.scale = scale / s.decay
+    v.unscale *= s.decay
 
 
-@nb.njit(cache=True, inline="always")
-def _update_threshold(agent, idx, sgn, n, step_size):
-    """The opt-in cut-off of earlier versions: explicit traces, those below the threshold dropped."""
-    decay = agent.decay
-    threshold = agent.trace_threshold
-    theta = agent.base
-    tr_val = agent.trace
+@nb.njit(cache=True)
+def _update_threshold(b, tr, lv, sl, v, s, idx, sgn, n, step_size):
+    """The opt-in cut-off of earlier versions: explicit traces (in tr), those below the threshold dropped."""
+    decay = s.decay
+    threshold = s.trace_threshold
+    live = v.n_live
     p = 0
-    while p < agent.n_live[0]:
-        i = agent.live[p]
-        v = tr_val[i] * decay
-        if abs(v) < threshold:
-            tr_val[i] = 0.0
-            _drop(agent, p)
+    while p < live:
+        i = lv[p]
+        x = tr[i] * decay
+        if abs(x) < threshold:
+            # swap-remove keeps the live list dense
+            tr[i] = 0.0
+            sl[i] = -1
+            live -= 1
+            if p < live:
+                lv[p] = lv[live]
+                sl[lv[p]] = p
         else:
-            tr_val[i] = v
-            theta[i] += step_size * v
+            tr[i] = x
+            b[i] += step_size * x
             p += 1
     for j in range(n):
         i = idx[j]
-        if agent.slot[i] < 0:
-            _go_live(agent, i)
-            tr_val[i] = 0.0
-        elif agent.replacing:
+        if sl[i] < 0:
+            lv[live] = i
+            sl[i] = live
+            live += 1
+            tr[i] = 0.0
+        elif s.replacing:
             # undo the decayed value applied above: the trace becomes phi~_i exactly
-            theta[i] -= step_size * tr_val[i]
-            tr_val[i] = 0.0
+            b[i] -= step_size * tr[i]
+            tr[i] = 0.0
+    v.n_live = live
     for j in range(n):
         i = idx[j]
-        tr_val[i] += sgn[j]
-        theta[i] += step_size * sgn[j]
+        tr[i] += sgn[j]
+        b[i] += step_size * sgn[j]
 
 
 @nb.njit(cache=True, inline="always")
-def td_update(agent, idx, sgn, n, step_size):
+def update(b, tr, tg, lv, sl, v, s, idx, sgn, n, step_size):
     """One eq. (2)/(5) update along phi~ = (idx, sgn)[:n]: e <- c e + phi~, then theta <- theta + step_size e.
 
     ``step_size`` is (alpha / k) * delta.  Replacing traces set e_i = phi~_i on the buckets phi~ touches.
     """
-    if agent.decay == 0.0:
+    if s.decay == 0.0:
         # SARSA(0): e = phi~ exactly, replacing or not, so no trace is kept.
         for j in range(n):
-            agent.base[idx[j]] += step_size * sgn[j]
-    elif agent.trace_threshold > 0.0:
-        _update_threshold(agent, idx, sgn, n, step_size)
+            b[idx[j]] += step_size * sgn[j]
+    elif s.trace_threshold > 0.0:
+        _update_threshold(b, tr, lv, sl, v, s, idx, sgn, n, step_size)
     else:
-        _update_deferred(agent, idx, sgn, n, step_size)
+        _update_deferred(b, tr, tg, lv, sl, v, s, idx, sgn, n, step_size)
 
 
 @nb.njit(cache=True, inline="always")
-def _check_divergence(agent, qv, delta):
-    limit = agent.divergence_limit
+def _check_divergence(v, s, qv, delta):
+    limit = s.divergence_limit
     if not (abs(qv) <= limit and abs(delta) <= limit):  # also true for NaN
-        agent.diverged[0] = True
-        agent.learning[0] = False
+        v.diverged = True
+        v.learning = False
 
 
 @nb.njit(cache=True, inline="always")
-def set_current(agent, idx, sgn, n, k, a, qa):
+def make_current(ci, cs, v, idx, sgn, n, k, a, qa):
     """phi~(s_t, a_t) = (idx, sgn)[:n] with k active features, a_t = a and Q(s_t, a_t) = qa."""
     for j in range(n):
-        agent.cur_idx[j] = idx[j]
-        agent.cur_sgn[j] = sgn[j]
-    agent.n_entries[0] = n
-    agent.n_active[0] = k
-    agent.action[0] = a
-    agent.q_current[0] = qa
+        ci[j] = idx[j]
+        cs[j] = sgn[j]
+    v.n_entries = n
+    v.n_active = k
+    v.action = a
+    v.q_current = qa
 
 
 @nb.njit(cache=True, inline="always")
-def td_step(agent, reward, idx, sgn, n, k, a, qa):
+def sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, reward, idx, sgn, n, k, a, qa):
     """The TD step of every agent: r_t observed and a_{t+1} chosen at the non-terminal s_{t+1}.
 
     (idx, sgn)[:n] is phi~(s_{t+1}, a_{t+1}) with k active features and qa = Q(s_{t+1}, a_{t+1}) under
     theta_t.  Learns along phi~(s_t, a_t), then makes s_{t+1}, a_{t+1} current; returns Q(s_{t+1}, a_{t+1})
     under the weights now in force.
     """
-    if agent.learning[0]:
-        delta = reward + agent.gamma * qa - agent.q_current[0]
-        td_update(agent, agent.cur_idx, agent.cur_sgn, agent.n_entries[0], agent.alpha / agent.n_active[0] * delta)
+    if v.learning:
+        delta = reward + s.gamma * qa - v.q_current
+        update(b, tr, tg, lv, sl, v, s, ci, cs, v.n_entries, s.alpha / v.n_active * delta)
         # Q(s', a') moved with theta; eq. (2) takes the next delta with theta_{t+1}.
-        qa = q_value(agent, idx, sgn, n)
-        _check_divergence(agent, qa, delta)
-    set_current(agent, idx, sgn, n, k, a, qa)
+        qa = q_of(b, tr, tg, v.g, idx, sgn, n)
+        _check_divergence(v, s, qa, delta)
+    make_current(ci, cs, v, idx, sgn, n, k, a, qa)
     return qa
 
 
 @nb.njit(cache=True, inline="always")
-def end_episode(agent, reward):
+def sarsa_end(b, tr, tg, lv, sl, ci, cs, v, s, reward):
     """Observe the final reward at a terminal state (delta = r - Q(s, a)), then clear the traces."""
-    if agent.learning[0]:
-        delta = reward - agent.q_current[0]
-        td_update(agent, agent.cur_idx, agent.cur_sgn, agent.n_entries[0], agent.alpha / agent.n_active[0] * delta)
-        _check_divergence(agent, q_value(agent, agent.cur_idx, agent.cur_sgn, agent.n_entries[0]), delta)
-    end_traces(agent)
+    if v.learning:
+        delta = reward - v.q_current
+        update(b, tr, tg, lv, sl, v, s, ci, cs, v.n_entries, s.alpha / v.n_active * delta)
+        _check_divergence(v, s, q_of(b, tr, tg, v.g, ci, cs, v.n_entries), delta)
+    clear_traces(b, tr, tg, lv, sl, v)
 
 
-@nb.njit(cache=True, inline="always")
-def _greedy(agent, idx, sgn, k, rng, q):
-    for a in range(agent.n_actions):
-        q[a] = q_value(agent, idx[a], sgn[a], k)
-    return epsilon_greedy(q, agent.n_actions, agent.epsilon, rng)
+# The tuple-level kernels: what SarsaAgent, the Atari agent and the Fig. 1 / Theorem 2 code call.
+
+@nb.njit(cache=True)
+def td_update(agent, idx, sgn, n, step_size):
+    """``update`` on an AgentState: e <- c e + phi~, theta <- theta + step_size e."""
+    update(agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.status[0], agent.settings,
+           idx, sgn, n, step_size)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
+def td_step(agent, reward, idx, sgn, n, k, a, qa):
+    """``sarsa_step`` on an AgentState."""
+    return sarsa_step(agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn,
+                      agent.status[0], agent.settings, reward, idx, sgn, n, k, a, qa)
+
+
+@nb.njit(cache=True)
+def end_episode(agent, reward):
+    """``sarsa_end`` on an AgentState."""
+    sarsa_end(agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn,
+              agent.status[0], agent.settings, reward)
+
+
+@nb.njit(cache=True)
+def end_traces(agent):
+    """Clear an AgentState's traces (materialising what they owe)."""
+    clear_traces(agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.status[0])
+
+
+@nb.njit(cache=True)
+def set_current(agent, idx, sgn, n, k, a, qa):
+    """``make_current`` on an AgentState."""
+    make_current(agent.cur_idx, agent.cur_sgn, agent.status[0], idx, sgn, n, k, a, qa)
+
+
+@nb.njit(cache=True)
+def q_value(agent, idx, sgn, n):
+    """Q(s, a) = theta . phi~(s, a), summed over the n entries of (idx, sgn)."""
+    return q_of(agent.base, agent.trace, agent.trace_g, agent.status[0].g, idx, sgn, n)
+
+
+@nb.njit(cache=True)
+def hash_features(agent, hsh, ids, k, idx, sgn):
+    """``hash_into`` for an AgentState's settings and a ``Hashing``."""
+    hash_into(agent.settings, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
+
+
+@nb.njit(cache=True)
 def begin_episode(agent, hsh, ids, k, idx, sgn, q, rng):
     """Start an episode at state features ``ids[:k]``: clear traces, pick a_0; returns a_0."""
-    end_traces(agent)  # a cut (not terminal) episode leaves traces behind
-    hash_features(agent, hsh, ids, k, idx, sgn)
-    a = _greedy(agent, idx, sgn, k, rng, q)
-    set_current(agent, idx[a], sgn[a], k, k, a, q[a])
+    b, tr, tg, lv, sl, v, s = agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.status[0], \
+        agent.settings
+    clear_traces(b, tr, tg, lv, sl, v)  # a cut (not terminal) episode leaves traces behind
+    hash_into(s, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
+    a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
+    make_current(agent.cur_idx, agent.cur_sgn, v, idx[a], sgn[a], k, k, a, q[a])
     return a
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def step(agent, hsh, reward, ids, k, idx, sgn, q, rng):
     """Observe r_t and the non-terminal s_{t+1} (features ``ids[:k]``): choose a_{t+1}, learn; returns it."""
-    hash_features(agent, hsh, ids, k, idx, sgn)
-    a = _greedy(agent, idx, sgn, k, rng, q)
-    q[a] = td_step(agent, reward, idx[a], sgn[a], k, k, a, q[a])
+    b, tr, tg, v, s = agent.base, agent.trace, agent.trace_g, agent.status[0], agent.settings
+    hash_into(s, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
+    a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
+    q[a] = sarsa_step(b, tr, tg, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn, v, s, reward, idx[a], sgn[a],
+                      k, k, a, q[a])
     return a
 
 
@@ -450,22 +504,25 @@ def make_agent_state(
     """A fresh ``AgentState``: zero weights, no traces; ``max_active`` bounds the entries of phi~(s, a)."""
     shared = LAYOUT_CODES[layout] == 1
     size = int(hasher.m) * (1 if shared else int(n_actions))
-    return AgentState(
-        base=np.zeros(size), trace=np.zeros(size), trace_g=np.zeros(size),
-        live=np.zeros(size, dtype=np.int64), slot=np.full(size, -1, dtype=np.int64), n_live=np.zeros(1, np.int64),
-        g=np.zeros(1), scale=np.ones(1), unscale=np.ones(1),
-        cur_idx=np.zeros(max_active, dtype=np.int64), cur_sgn=np.zeros(max_active),
-        n_entries=np.zeros(1, np.int64), n_active=np.ones(1, np.int64), action=np.zeros(1, np.int64),
-        q_current=np.zeros(1), learning=np.array([alpha > 0]), diverged=np.zeros(1, np.bool_),
+    status = np.zeros(1, dtype=STATUS)
+    status[0]["scale"] = status[0]["unscale"] = 1.0
+    status[0]["n_active"] = 1
+    status[0]["learning"] = alpha > 0
+    settings = Settings(
         method=int(hasher.code), m=int(hasher.m), shared=shared, n_actions=int(n_actions), replacing=bool(replacing),
         alpha=float(alpha), gamma=float(gamma), decay=float(gamma) * float(lambda_), epsilon=float(epsilon),
         trace_threshold=float(trace_threshold), divergence_limit=float(divergence_limit),
+    )
+    return AgentState(
+        base=np.zeros(size), trace=np.zeros(size), trace_g=np.zeros(size),
+        live=np.zeros(size, dtype=np.int64), slot=np.full(size, -1, dtype=np.int64),
+        cur_idx=np.zeros(max_active, dtype=np.int64), cur_sgn=np.zeros(max_active), status=status, settings=settings,
     )
 
 
 def weights(agent: AgentState) -> np.ndarray:
     """theta, materialised: base + trace * g - trace_g (a new array)."""
-    return agent.base + agent.trace * agent.g[0] - agent.trace_g
+    return agent.base + agent.trace * agent.status[0]["g"] - agent.trace_g
 
 
 def tabulate(hasher: Hasher, n_keys: int) -> Hashing:
@@ -535,11 +592,11 @@ class SarsaAgent:
 
     @property
     def diverged(self) -> bool:
-        return bool(self.state.diverged[0])
+        return bool(self.state.status[0]["diverged"])
 
     def set_learning(self, on: bool) -> None:
         """Evaluation mode is ``set_learning(False)``: alpha = 0, epsilon unchanged."""
-        self.state.learning[0] = on and self.state.alpha > 0 and not self.diverged
+        self.state.status[0]["learning"] = on and self.state.settings.alpha > 0 and not self.diverged
 
     def begin_episode(self, ids: np.ndarray) -> int:
         ids = np.ascontiguousarray(ids, dtype=np.int64)
@@ -555,7 +612,7 @@ class SarsaAgent:
     @property
     def live_traces(self) -> int:
         """How many buckets currently hold a non-zero eligibility trace."""
-        return int(self.state.n_live[0])
+        return int(self.state.status[0]["n_live"])
 
     def q_values(self, ids: np.ndarray) -> np.ndarray:
         """Q(s, .) for state-feature ids, without acting or learning."""

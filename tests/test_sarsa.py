@@ -64,10 +64,10 @@ def _play(agent, episodes):
     actions, qs = [], []
     for ep in episodes:
         acts = [agent.begin_episode(ep[0][0])]
-        qs.append(agent.state.q_current[0])
+        qs.append(agent.state.status[0]["q_current"])
         for t in range(1, len(ep)):
             acts.append(agent.step(ep[t - 1][1], ep[t][0]))
-            qs.append(agent.state.q_current[0])
+            qs.append(agent.state.status[0]["q_current"])
         agent.end_episode(ep[-1][1])
         actions.append(acts)
     return actions, np.asarray(qs)
