@@ -45,7 +45,6 @@ from numba.extending import intrinsic
 __all__ = [
     "METHODS",
     "METHOD_CODES",
-    "METHOD_COLORS",
     "MERSENNE_P",
     "Hasher",
     "draw_params",
@@ -63,10 +62,6 @@ MERSENNE_P = (1 << 61) - 1
 METHODS = ("none", "standard", "tug_of_war", "dependent_sign")
 METHOD_CODES = {name: code for code, name in enumerate(METHODS)}
 NONE, STANDARD, TUG_OF_WAR, DEPENDENT_SIGN = range(4)
-# One colour per method in every figure (matplotlib names), so a method reads the same across
-# Figure 1, Figure 2 and the ablations; standard and tug-of-war keep the colours the Figure 2
-# report already used.
-METHOD_COLORS = {"none": "0.4", "standard": "tab:blue", "tug_of_war": "tab:red", "dependent_sign": "tab:green"}
 
 # numba promotes mixed int64/uint64 arithmetic to float64, which would silently lose bits;
 # every constant in the kernels is therefore a typed uint64.

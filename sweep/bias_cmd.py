@@ -28,7 +28,6 @@ import numpy as np
 
 from agents.bias import BIAS_METHODS, CHUNK, Trajectory, full_vector_values, generate_trajectory, run_chunk
 from agents.config import ConfigError
-from features.hashing import METHOD_COLORS
 
 
 def add_parser(subparsers) -> None:
@@ -132,7 +131,9 @@ def plot(frame, path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
-    styles = {method: dict(color=METHOD_COLORS[method], label=f"{method.replace('_', '-')} hashing")
+    from sweep.report.style import METHOD_COLOURS  # the one method-to-colour mapping of every figure
+
+    styles = {method: dict(color=METHOD_COLOURS[method], label=f"{method.replace('_', '-')} hashing")
               for method in BIAS_METHODS}
     for ax, col, label in zip(axes, ("bias", "mse"), ("|E[Q^ - Q]| (bias)", "E[(Q^ - Q)^2] (MSE)"), strict=True):
         for method, sub in frame.groupby("method"):
