@@ -270,7 +270,9 @@ def _plot_errors(pooled, facts, args, path: Path, draws=None) -> None:
         ax.set_title(f"lambda = {lam:g}" + (": least squares, Theorem 2's quantity" if lam == 1.0 else
                                             ": TD fixed point") + " (mean; band: 10-90% of draws)", fontsize=9)
         ax.grid(alpha=0.3, which="both")
-    axes[0][0].legend(fontsize=7, loc="lower left")
+    lo, hi = axes[0][0].get_ylim()
+    axes[0][0].set_ylim(lo, hi * 30)  # headroom above the bound's lines, for the legend
+    axes[0][0].legend(fontsize=7, loc="upper right", ncol=2)
     top = pooled[pooled["lambda"] == lambdas[0]]
     ax = axes[1][0]
     if "eps_star_mean" in top:
@@ -285,7 +287,7 @@ def _plot_errors(pooled, facts, args, path: Path, draws=None) -> None:
     ax.set_yscale("log")
     ax.set_xlabel("m")
     ax.set_ylabel("eps* (Lemma 2)")
-    ax.set_title("eps* = max_sa |H phi . H theta - phi . theta| / (|phi| |theta|): mean, dotted max", fontsize=9)
+    ax.set_title("eps* = max |H phi.H theta - phi.theta| / (|phi||theta|) (dotted: max)", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax = axes[1][1]
     for method, g in top.groupby("method"):
@@ -298,10 +300,9 @@ def _plot_errors(pooled, facts, args, path: Path, draws=None) -> None:
     ax.set_xscale("log")
     ax.set_xlabel("m")
     ax.set_ylabel("error(method) - error(tug-of-war)")
-    ax.set_title(f"lambda = {lambdas[0]:g}: paired difference to tug-of-war, same MDP and draw (mean +- 2 s.e.)",
-                 fontsize=9)
+    ax.set_title(f"lambda = {lambdas[0]:g}: error - tug-of-war's, same MDP and draw (+- 2 s.e.)", fontsize=9)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="lower right")
     ax = axes[1][2]
     if draws is not None:
         ms = sorted(draws["m"].unique())
