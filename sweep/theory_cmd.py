@@ -28,9 +28,9 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from experiments.theory import HASH_METHODS, IDEAL
-
-METHODS = HASH_METHODS + (IDEAL,)
+# ``experiments`` is imported only when the command runs: ``sweep.cli`` imports every command module
+# to build its parser, and an install without the package must still run the other commands.
+METHODS = ("standard", "tug_of_war", "dependent_sign", "ideal")  # experiments.theory: HASH_METHODS + (IDEAL,)
 
 DEFAULT_M = "25,50,100,150,200,300,600,1200,4800"
 
@@ -138,7 +138,15 @@ def _results(tasks, workers: int):
 
 def run(args: argparse.Namespace) -> int:
     _validate(args)
-    from experiments.theory import MDPSpec, make_mdp
+    try:
+        from experiments.theory import MDPSpec, make_mdp
+    except ModuleNotFoundError as err:
+        if err.name != "experiments":
+            raise
+        print("sweep theory: the 'experiments' package is not installed: pyproject.toml's packages.find must "
+              "include \"experiments*\" (then pip install -e .); or run python -m sweep.cli theory from the "
+              "repository root", file=sys.stderr)
+        return 1
 
     out = Path(args.out)
     t0 = time.perf_counter()
@@ -235,7 +243,7 @@ STYLES = {"standard": dict(color="tab:red", label="standard"),
           "tug_of_war": dict(color="tab:blue", label="tug-of-war"),
           "dependent_sign": dict(color="tab:green", label="dependent sign"),
           "none": dict(color="black", label="full vector (none)"),
-          IDEAL: dict(color="tab:gray", ls="--", label="ideal: fully random h, xi (Lemma 1's assumption)")}
+          "ideal": dict(color="tab:gray", ls="--", label="ideal: fully random h, xi (Lemma 1's assumption)")}
 
 
 def _plot_errors(pooled, facts, args, path: Path, draws=None) -> None:
@@ -308,7 +316,7 @@ def _plot_errors(pooled, facts, args, path: Path, draws=None) -> None:
         ms = sorted(draws["m"].unique())
         m_show = min(ms, key=lambda m: abs(m - 2 * args.features))  # collisions common, but not everywhere
         d = draws[(draws["lambda"] == lambdas[0]) & (draws["m"] == m_show)]
-        for method in ("tug_of_war", IDEAL):
+        for method in ("tug_of_war", "ideal"):
             g = d[d["method"] == method]
             ax.scatter(g["occupied"], g["error"], s=6, alpha=0.5, color=STYLES[method]["color"],
                        label=STYLES[method]["label"])

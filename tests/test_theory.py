@@ -212,7 +212,10 @@ def test_cli_refuses_bad_input_with_one_line_naming_the_flag(capsys):
 
 
 def test_cli_writes_csvs_and_figures(tmp_path, capsys):
+    from sweep import theory_cmd
     from sweep.cli import main
+
+    assert theory_cmd.METHODS == th.HASH_METHODS + (th.IDEAL,)  # the command names them without importing
 
     out = tmp_path / "theory"
     code = main(["theory", "--out", str(out), "--seeds", "0", "--states", "15", "--actions", "2", "--features", "20",
