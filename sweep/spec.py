@@ -28,6 +28,7 @@ protocols), ``env.kwargs`` and ``max_steps`` (its budget is ``max_frames``).  Co
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import itertools
 import math
@@ -116,12 +117,15 @@ class Trial:
     :param cell: the key of its grid cell, i.e. ``key`` without the trial index (``sweep.cell``).
     :param index: the trial index within its cell, ``0 <= index < trials``.
     :param config: the complete trial configuration, seeds included.
+    :param name: a short name that leads with what varies across the sweep's cells, e.g.
+        ``tug_of_war m=50 α=0.5 #3`` (the MLflow run name; the key stays in ``sweep.trial_key``).
     """
 
     key: str
     cell: str
     index: int
     config: TrialConfig
+    name: str = ""
 
 
 @dataclass(frozen=True)
@@ -593,7 +597,34 @@ class _Parser:
                 _runnable(cell, out[-1].config)
         if not out:
             raise SpecError("cases", "the grid is empty")
-        return out
+        return _named(out)
+
+
+# How a run name shows each setting that varies; the key keeps the plain names.
+_NAME_LABELS = {"env.id": "", "hashing": "", "alpha": "α=", "lambda": "λ=", "gamma": "γ=", "epsilon": "ε="}
+
+
+def _named(trials: list[Trial]) -> list[Trial]:
+    """Give each trial a short run name: the values of the settings that vary between cells, then ``#i``.
+
+    MLflow's runs table shows the start of a run name: the key's ``env_id=MountainCar-v0,...``
+    is the same on every row, so the names lead with what tells the rows apart.
+    """
+    values: dict[str, list[Any]] = {k: [] for k in CASE_KEYS}
+    for t in trials:
+        for k in CASE_KEYS:
+            values[k].append(getattr(t.config, _FIELDS[k]))
+    varying = [k for k in CASE_KEYS if len({(type(v).__name__, v) for v in values[k]}) > 1]
+    out = []
+    for i, t in enumerate(trials):
+        parts = []
+        for k in varying:
+            v = values[k][i]
+            if k == "env.id":
+                v = re.sub(r"-v\d+$", "", v.removeprefix("ALE/"))
+            parts.append(f"{_NAME_LABELS.get(k, k + '=')}{_fmt(v)}")
+        out.append(dataclasses.replace(t, name=" ".join(parts + [f"#{t.index}"])))
+    return out
 
 
 def _fmt(v: Any) -> str:

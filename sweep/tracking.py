@@ -26,6 +26,7 @@ Nothing here imports Ray: the actors and the driver both call it.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import functools
 import io
@@ -57,6 +58,7 @@ __all__ = [
     "browse_hint",
     "slug",
     "trial_params",
+    "resume_conflicts",
     "LEGACY_PARAMS",
     "package_version",
     "retrying",
@@ -87,6 +89,15 @@ TAG_OUTCOME = "outcome"
 TAG_PARENT = "mlflow.parentRunId"
 TAG_RUN_NAME = "mlflow.runName"
 TAG_NOTE = "mlflow.note.content"
+# MLflow 3's UI opens an experiment on the page its kind names; without it, on the GenAI traces page
+# ("Send your first trace"), with the runs a click away.  Trials are model training.
+TAG_EXPERIMENT_KIND = "mlflow.experimentKind"
+EXPERIMENT_KIND = "custom_model_development"
+
+
+def experiment_tags(name: str) -> dict[str, str]:
+    """The tags of a sweep's experiment: its name, and the kind that opens the UI on the runs table."""
+    return {TAG_NAME: name, TAG_EXPERIMENT_KIND: EXPERIMENT_KIND}
 
 _MAX_METRICS = 1000  # MLflow's per-request limit for log_batch
 # A logged metric point costs ~60 us of CPU in MLflow's SQL store, about as much as 100 Mountain Car
@@ -138,6 +149,25 @@ def slug(name: str) -> str:
 
 def sqlite_path(uri: str) -> Path | None:
     return Path(uri[len("sqlite:///") :]) if uri.startswith("sqlite:///") else None
+
+
+@contextlib.contextmanager
+def store_lock(db: Path) -> Iterator[None]:
+    """An exclusive advisory lock (``flock``) on ``<db>.lock``, for steps that must not interleave
+    between processes on one SQLite store: its creation and migration, and a sweep's parent run.
+
+    The lock file stays; it is empty, and holding no lock costs nothing.  ``flock`` is released when
+    the process dies, so a killed driver never leaves the store locked.
+    """
+    import fcntl
+
+    db.parent.mkdir(parents=True, exist_ok=True)
+    with open(db.with_name(db.name + ".lock"), "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def browse_hint(uri: str) -> str:
@@ -307,7 +337,11 @@ class Tracking:
 
     def __init__(self, uri: str) -> None:
         self.uri = uri
-        self.client = MlflowClient(tracking_uri=uri)
+        path = sqlite_path(uri)
+        # MlflowClient opens the store at once, creating and migrating a new SQLite database: under
+        # the store's lock, so that drivers and actors starting together do not migrate it twice.
+        with store_lock(path) if path is not None else contextlib.nullcontext():
+            self.client = MlflowClient(tracking_uri=uri)
 
     def _call(self, name: str, *args: Any, **kwargs: Any) -> Any:
         return retrying(getattr(self.client, name), *args, **kwargs)
@@ -318,17 +352,24 @@ class Tracking:
         """Open the store (creating an SQLite database) and set SQLite to WAL mode.
 
         WAL lets the UI and the driver read while an actor writes; the mode is kept in the file.
+        Creating a database runs MLflow's schema migrations, which two processes must not run at
+        once (they crash each other, and can leave the schema half-migrated): creation happens
+        under an exclusive lock on ``<database>.lock`` beside it.
         """
         path = sqlite_path(self.uri)
-        retrying(self.client.search_experiments, max_results=1)
-        if path is not None and path.exists():
-            import sqlite3
+        if path is None:
+            retrying(self.client.search_experiments, max_results=1)
+            return
+        with store_lock(path):
+            retrying(self.client.search_experiments, max_results=1)
+            if path.exists():
+                import sqlite3
 
-            con = sqlite3.connect(path, timeout=30)
-            try:
-                con.execute("PRAGMA journal_mode=WAL")
-            finally:
-                con.close()
+                con = sqlite3.connect(path, timeout=30)
+                try:
+                    con.execute("PRAGMA journal_mode=WAL")
+                finally:
+                    con.close()
 
     def experiment_id(self, name: str, create: bool = True) -> str | None:
         exp = self._call("get_experiment_by_name", name)
@@ -339,6 +380,8 @@ class Tracking:
                     f"(mlflow experiments restore --experiment-id {exp.experiment_id}), purge it "
                     f"(mlflow gc --backend-store-uri {self.uri}), or give the sweep a new name"
                 )
+            if create and exp.tags.get(TAG_EXPERIMENT_KIND) != EXPERIMENT_KIND:  # made by an older version
+                self._call("set_experiment_tag", exp.experiment_id, TAG_EXPERIMENT_KIND, EXPERIMENT_KIND)
             return exp.experiment_id
         if not create:
             return None
@@ -348,7 +391,7 @@ class Tracking:
             # Artifacts beside the database rather than under the driver's working directory.
             location = (path.parent / "mlruns" / slug(name)).resolve().as_uri()
         try:
-            return self._call("create_experiment", name, artifact_location=location, tags={TAG_NAME: name})
+            return self._call("create_experiment", name, artifact_location=location, tags=experiment_tags(name))
         except MlflowException as err:  # another driver created it first
             exp = self._call("get_experiment_by_name", name)
             if exp is None:
@@ -357,6 +400,12 @@ class Tracking:
 
     def parent_run(self, experiment_id: str, spec: SweepSpec) -> str:
         """The sweep's parent run (created on first use), set RUNNING for this invocation."""
+        path = sqlite_path(self.uri)
+        with store_lock(path) if path is not None else contextlib.nullcontext():
+            # Under the lock, so that two drivers starting together find or make one parent run.
+            return self._parent_run(experiment_id, spec)
+
+    def _parent_run(self, experiment_id: str, spec: SweepSpec) -> str:
         run_id = self.find_parent(experiment_id)
         tags = {
             TAG_NAME: spec.name,
@@ -475,7 +524,7 @@ class Tracking:
             TAG_ATTEMPT: str(attempt),
             TAG_WORKER: f"{socket.gethostname()}:{os.getpid()}",
         }
-        run = self._call("create_run", experiment_id, tags=tags, run_name=trial.key)
+        run = self._call("create_run", experiment_id, tags=tags, run_name=trial.name or trial.key)
         run_id = run.info.run_id
         params = [Param(k, v) for k, v in trial_params(trial.config, feature_kind).items()]
         self._call("log_batch", run_id, params=params)
@@ -541,6 +590,38 @@ def _quote(value: str) -> str:
     if "'" in value:
         raise TrackingError(f"value {value!r} cannot be used in an MLflow filter (it holds a quote)")
     return value
+
+
+def resume_conflicts(spec: SweepSpec, runs: Iterable[Run]) -> list[str]:
+    """Why the file cannot resume over the trial runs already stored under its name ([] if it can).
+
+    Two ways a sweep's FINISHED results would stop matching its file, each refused:
+
+    * a trial key whose FINISHED run was recorded with other settings (``episodes`` changed);
+    * a FINISHED run of a grid cell the file no longer has.  Editing a scalar (``alpha: 0.5`` ->
+      ``0.2``) or dropping a value from an axis changes the cells, not the settings of a key, and
+      would leave the experiment mixing the two.  Growing a sweep (more values, more trials) is fine.
+
+    Params that a run lacks because they did not exist when it ran are compared at their
+    ``LEGACY_PARAMS`` value (``Tracking.trial_runs`` fills them in).
+    """
+    done = finished(runs)
+    by_key = {t.key: t for t in spec.trials}
+    cells = set(spec.cells)
+    out = []
+    for key, run in done.items():
+        t = by_key.get(key)
+        if t is None:
+            cell = run.data.tags.get(TAG_CELL, "")
+            if cell and cell not in cells:
+                out.append(f"{cell} has FINISHED trials, and the file no longer has that grid cell")
+            continue
+        for k, v in trial_params(t.config, spec.feature_kind).items():
+            have = run.data.params.get(k, LEGACY_PARAMS.get(k))
+            if k != "version" and have is not None and have != v:
+                out.append(f"{key}: {k} was {have}, the file now gives {v}")
+                break
+    return out
 
 
 def finished(runs: Iterable[Run]) -> dict[str, Run]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -64,3 +65,92 @@ def test_resuming_an_old_sweep_under_exact_traces_is_refused(make_sweep_store, t
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert "1 already FINISHED, 0 to run" in p.stderr + p.stdout
+
+
+_RACER = textwrap.dedent(
+    """\
+    import sys, time
+    from pathlib import Path
+    from sweep.spec import parse_spec
+    from sweep.tracking import Tracking
+
+    spec = parse_spec(sys.argv[3])
+    go = Path(sys.argv[2])
+    Path(sys.argv[4]).touch()  # ready: imports done
+    while not go.exists():  # every process has imported MLflow: start together
+        time.sleep(0.001)
+    t = Tracking(sys.argv[1])
+    t.prepare()
+    print(t.parent_run(t.experiment_id(spec.name), spec))
+    """
+)
+
+
+def test_drivers_starting_together_on_a_fresh_sqlite_store_share_one_store_and_one_parent_run(tmp_path):
+    """Three real processes create the same new database at once.  Unlocked, MLflow's migrations crash
+    each other (``table _alembic_tmp_metrics already exists``, ``duplicate column name: step``)."""
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    db = tmp_path / "store" / "mlflow.db"
+    go = tmp_path / "go"
+    racer = tmp_path / "racer.py"
+    racer.write_text(_RACER)
+    procs = [
+        subprocess.Popen([sys.executable, str(racer), f"sqlite:///{db}", str(go), SWEEP, str(tmp_path / f"ready{i}")],
+                         env={**os.environ, "PYTHONPATH": str(repo)}, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+        for i in range(3)
+    ]
+    import time
+
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not all((tmp_path / f"ready{i}").exists() for i in range(3)):
+        if any(p.poll() is not None for p in procs):
+            break
+        time.sleep(0.05)
+    go.touch()
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0, 0], [err[-1500:] for _, err in outs]
+    parents = {out.strip() for out, _ in outs}
+    assert len(parents) == 1
+    tracking = Tracking(f"sqlite:///{db}")
+    (exp,) = [e for e in tracking.client.search_experiments() if e.name == "legacy"]
+    assert [r.info.run_id for r in tracking.search(exp.experiment_id, f"tags.`{TAG_ROLE}` = 'parent'")] == list(parents)
+
+
+def test_editing_a_scalar_alpha_under_the_same_name_is_a_conflict(make_sweep_store):
+    """alpha is in the key, so a new alpha makes new keys: the stored cell it replaced is what conflicts."""
+    from sweep.spec import parse_spec
+    from sweep.tracking import resume_conflicts
+
+    _, tracking, spec, exp, _ = make_sweep_store("scalar-alpha", SWEEP)
+    t = spec.trials[0]
+    run = tracking.client.create_run(exp, tags={TAG_ROLE: "trial", TAG_KEY: t.key, "sweep.cell": t.cell})
+    tracking.client.log_batch(run.info.run_id, params=[
+        Param(k, v) for k, v in trial_params(t.config, spec.feature_kind).items()])
+    tracking.client.set_terminated(run.info.run_id, "FINISHED")
+    runs = tracking.trial_runs(exp)
+    assert resume_conflicts(spec, runs) == []
+    grown = parse_spec(SWEEP.replace("m: 50", "m: [50, 100]") + "trials: 2\n")
+    assert resume_conflicts(grown, runs) == []
+    (why,) = resume_conflicts(parse_spec(SWEEP.replace("alpha: 0.5", "alpha: 0.2")), runs)
+    assert "alpha=0.5" in why and "no longer has that grid cell" in why
+    (why,) = resume_conflicts(parse_spec(SWEEP.replace("episodes: 2", "episodes: 3")), runs)
+    assert "episodes was 2, the file now gives 3" in why
+
+
+def test_run_names_lead_with_what_varies_and_the_experiment_opens_on_training_runs(make_sweep_store):
+    from sweep.spec import parse_spec
+    from sweep.tracking import EXPERIMENT_KIND, TAG_EXPERIMENT_KIND
+
+    spec = parse_spec(SWEEP.replace("hashing: standard", "hashing: [standard, tug_of_war]")
+                      .replace("m: 50", "m: [50, 200]") + "trials: 2\n")
+    assert [t.name for t in spec.trials][:2] == ["standard m=50 #0", "standard m=50 #1"]
+    assert spec.trials[-1].name == "tug_of_war m=200 #1"
+    assert len({t.name for t in spec.trials}) == len(spec.trials)
+    _, tracking, _, exp, _ = make_sweep_store("names", SWEEP)
+    assert tracking.client.get_experiment(exp).tags[TAG_EXPERIMENT_KIND] == EXPERIMENT_KIND
+    run_id = tracking.start_trial(exp, "", spec.name, spec.trials[-1], 1, spec.feature_kind)
+    run = tracking.client.get_run(run_id)
+    assert run.info.run_name == "tug_of_war m=200 #1" and run.data.tags[TAG_KEY] == spec.trials[-1].key
