@@ -22,9 +22,12 @@ exists for memory-matched comparisons and costs several milliseconds a step.
 
 Step size: alpha is divided by k, the number of active features of phi(s_t) (5,000 to 20,000 here),
 as it is divided by the number of tilings on Mountain Car and Acrobot.  This is what makes the
-paper's values work.  ||phi~||^2 = k exactly under tug-of-war hashing, so alpha / k moves Q(s, a) by
-alpha * delta whatever the screen.  Under standard hashing, ||phi^||^2 is about k (1 + k / m), and
-the same alpha takes a step (1 + k / m) times larger.  That is why the paper needs alpha = 0.01,
+paper's values work.  Under tug-of-war hashing ||phi~||^2 = k + sum_{j != l} xi_j xi_l [h(j) = h(l)]
+equals k only in expectation: at k = 10^4 and m = 1,000 its ratio to k spans 0.85-1.14
+(``benchmarks/norm_spread.py``), so alpha / k moves Q(s, a) by alpha * delta to within about 15%,
+whatever the screen.  Under standard hashing ||phi^||^2 is never below k and has mean
+k (1 + (k - 1) / m) (11.0 k at k = 10^4, m = 1,000), and the same alpha takes a step that many times
+larger.  That is why the paper needs alpha = 0.01,
 0.05 and 0.2 at m = 1,000, 5,000 and 20,000: the effective steps come to about 0.11, 0.15 and 0.3
 at k = 10,000, all below tug-of-war's 0.5.
 """

@@ -60,7 +60,9 @@ def run_episodes(
     env, nips, starts, max_episode_steps, step_budget,
     agent, hsh, tiles, rng, returns, lengths,
 ):
-    """Run up to ``starts.shape[0]`` episodes from the given start states; returns (episodes, steps).
+    """Run up to ``starts.shape[0]`` episodes from the given start states; returns (episodes, steps, copied).
+
+    ``copied`` counts the episodes recorded by the evaluation shortcut (module docstring) rather than run.
 
     Stops early when the agent diverges (the diverging episode is not recorded) or when
     ``step_budget`` (< 0 for none) agent steps have been taken (the cut episode is not recorded).
@@ -91,6 +93,7 @@ def run_episodes(
     state = np.zeros(starts.shape[1], dtype=np.float64)
     n = starts.shape[0]
     total = 0
+    copied = 0
     ep = 0
     while ep < n:
         state[:] = starts[ep]
@@ -126,17 +129,18 @@ def run_episodes(
                 break
         total += t
         if v.diverged or cut:
-            return ep, total
+            return ep, total, copied
         returns[ep] = ret
         lengths[ep] = t
         ep += 1
         if 0 <= step_budget <= total:
-            return ep, total
+            return ep, total, copied
         if not learning_before and rng[0] == draws_before and step_budget < 0:
             # A deterministic episode under frozen weights: its repeats from the same start are copies.
             while ep < n and _same_start(starts, ep, ep - 1):
                 returns[ep] = ret
                 lengths[ep] = t
                 total += t
+                copied += 1
                 ep += 1
-    return n, total
+    return n, total, copied

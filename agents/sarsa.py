@@ -174,16 +174,24 @@ def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
     computed once per trial (``tabulate``), and replace the arithmetic.
     """
     n_actions = s.n_actions
-    tabulated = tab_b.shape[0] > 0
-    if not s.shared:
+    # One loop per case, so that no test is left inside the loops (this runs every step).
+    if tab_b.shape[0] > 0 and not s.shared:
         for j in range(k):
-            if tabulated:
-                b = tab_b[ids[j]]
-                x = tab_s[ids[j]]
-            else:
-                b = bucket(s.method, params, s.m, ids[j])
-                x = sign(s.method, params, ids[j])
-            row = b * n_actions
+            row = tab_b[ids[j]] * n_actions
+            x = tab_s[ids[j]]
+            for a in range(n_actions):
+                idx[a, j] = row + a
+                sgn[a, j] = x
+    elif tab_b.shape[0] > 0:
+        for a in range(n_actions):
+            for j in range(k):
+                key = ids[j] * n_actions + a
+                idx[a, j] = tab_b[key]
+                sgn[a, j] = tab_s[key]
+    elif not s.shared:
+        for j in range(k):
+            row = bucket(s.method, params, s.m, ids[j]) * n_actions
+            x = sign(s.method, params, ids[j])
             for a in range(n_actions):
                 idx[a, j] = row + a
                 sgn[a, j] = x
@@ -191,12 +199,8 @@ def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
         for a in range(n_actions):
             for j in range(k):
                 key = ids[j] * n_actions + a
-                if tabulated:
-                    idx[a, j] = tab_b[key]
-                    sgn[a, j] = tab_s[key]
-                else:
-                    idx[a, j] = bucket(s.method, params, s.m, key)
-                    sgn[a, j] = sign(s.method, params, key)
+                idx[a, j] = bucket(s.method, params, s.m, key)
+                sgn[a, j] = sign(s.method, params, key)
 
 
 @nb.njit(cache=True, inline="always")

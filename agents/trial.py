@@ -121,7 +121,7 @@ class _Compiled:
             n = min(chunk, episodes - done)
             t0 = time.perf_counter()
             remaining = -1 if budget < 0 else budget - steps
-            ran, took = run_episodes(
+            ran, took, _ = run_episodes(
                 self.spec.compiled, self.nips, self._starts(n), self.config.max_episode_steps, remaining,
                 a.state, a.hsh, self.coder.kernel_args, a.rng, returns[done:done + n], lengths[done:done + n],
             )

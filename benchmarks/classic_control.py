@@ -1,12 +1,23 @@
-"""Agent steps per second on Mountain Car, side by side in one run: compiled path, generic path, pure Python.
+"""Agent steps per CPU second on Mountain Car and Acrobot, side by side in one run, with a breakdown.
 
-    python -m benchmarks.classic_control [--seconds S] [--rounds R]
+    python -m benchmarks.classic_control [--seconds S] [--rounds R] [--skip-python]
 
-Setting: m = 1,000, 10 tilings of 9 x 9, lambda = 0.9, alpha = 0.1, fixed start, for standard and
-tug-of-war hashing.  Each configuration is measured ``--rounds`` times, interleaved, and the median is
-reported.  Time is the process's CPU time, so that other work on a shared machine skews the ratios
-less (all three paths are single-threaded).  Prints a table, then one JSON line with the ratios:
-``compiled_over_python`` (target >= 100) and ``tug_of_war_cost_over_standard`` (target <= 1.5).
+Setting: m = 1,000, lambda = 0.9, alpha = 0.1, for standard and tug-of-war hashing; Mountain Car
+with 10 tilings of 9 x 9 from the fixed start, Acrobot with 48 tilings of 6^4.  Each measurement is
+repeated ``--rounds`` times, interleaved, and the median is reported.  Time is the process's CPU
+time, so that other work on a shared machine skews the ratios less (every path is single-threaded).
+
+1. **Paths**: ``run_trial`` on the compiled path (exact traces, the default, and the opt-in 0.01
+   cut-off), on the generic gymnasium path, and the pure-Python baseline (Mountain Car only).
+2. **Breakdown** (compiled, Mountain Car and Acrobot, tug-of-war): the per-step cost of one kernel
+   that does progressively more of a step, along a fixed trajectory of the energy-pumping policy
+   (Mountain Car) or alternating torques (Acrobot): dynamics; + tile coding; + hash look-up; + Q of
+   every action and the greedy choice; + the SARSA(lambda) update.  Differences between rows are each
+   component's cost; the last line, the full ``run_episodes`` per step, adds the bookkeeping
+   (episode starts, trace clearing, budget and divergence checks) on the agent's own trajectory.
+
+Prints tables, then one JSON line with the ratios the learner issue sets targets for:
+``compiled_over_python`` (>= 500), ``tug_of_war_cost_over_standard`` (<= 1.1) and the Acrobot rate.
 """
 
 from __future__ import annotations
@@ -16,21 +27,32 @@ import json
 import statistics
 import time
 
+import numba as nb
+import numpy as np
+
+from agents import dynamics
 from agents.config import TrialConfig
-from agents.trial import run_trial
+from agents.loops import ACROBOT, MOUNTAIN_CAR, run_episodes
+from agents.sarsa import SarsaAgent, greedy, hash_into, sarsa_step
+from agents.trial import build, run_trial
 from benchmarks.pure_python import PurePythonSarsa
+from features.tiles import tile_ids
 
 METHODS = ("standard", "tug_of_war")
-PATHS = ("compiled", "generic", "pure_python")
+ENVS = {"MountainCar-v0": MOUNTAIN_CAR, "Acrobot-v1": ACROBOT}
+STAGES = ("dynamics", "+ tile coding", "+ hash look-up", "+ Q and action", "+ update")
 
 
-def _trial_rate(hashing: str, path: str, seconds: float) -> float:
+def _config(env_id: str, hashing: str, **kw) -> TrialConfig:
+    return TrialConfig(env_id=env_id, hashing=hashing, m=1000, alpha=0.1, lambda_=0.9, eval_episodes=0, **kw)
+
+
+def _trial_rate(env_id: str, hashing: str, seconds: float, **kw) -> float:
     """Steps per CPU second of ``run_trial``, growing the episode count until a run lasts ``seconds``."""
-    base = dict(env_id="MountainCar-v0", hashing=hashing, m=1000, alpha=0.1, lambda_=0.9, eval_episodes=0, path=path)
     episodes = 20
     while True:
         t0 = time.process_time()
-        result = run_trial(TrialConfig(**base, episodes=episodes))
+        result = run_trial(_config(env_id, hashing, episodes=episodes, **kw))
         cpu = time.process_time() - t0
         if cpu >= seconds:
             return result.steps / cpu
@@ -46,8 +68,83 @@ def _python_rate(hashing: str, seconds: float) -> float:
     return steps / (time.process_time() - t0)
 
 
-def measure(method: str, path: str, seconds: float) -> float:
-    return _python_rate(method, seconds) if path == "pure_python" else _trial_rate(method, path, seconds)
+@nb.njit(cache=True)
+def _stage(level, env, start, n_steps, agent, hsh, tiles, rng):
+    """``level`` 1..5 of STAGES for ``n_steps`` steps along a fixed policy; returns a checksum."""
+    low, high, inv_width, offsets, strides, bins = tiles
+    b, tr, tg, lv, sl, ci, cs = agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.cur_idx, \
+        agent.cur_sgn
+    v, s = agent.status[0], agent.settings
+    k = offsets.shape[0]
+    obs = np.zeros(low.shape[0])
+    ids = np.zeros(k, np.int64)
+    idx = np.zeros((s.n_actions, k), np.int64)
+    sgn = np.zeros((s.n_actions, k))
+    q = np.zeros(s.n_actions)
+    state = start.copy()
+    check = 0
+    t = 0
+    for i in range(n_steps):
+        if env == MOUNTAIN_CAR:
+            a = 2 if state[1] >= 0.0 else 0
+            done = dynamics.mountain_car_step(state, a)
+        else:
+            a = 2 * ((i // 8) % 2)
+            done = dynamics.acrobot_step(state, a, False)
+        t += 1
+        if done or t >= 5000:
+            state[:] = start
+            t = 0
+        if level >= 2:
+            if env == MOUNTAIN_CAR:
+                dynamics.mountain_car_observe(state, obs)
+            else:
+                dynamics.acrobot_observe(state, obs)
+            tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
+            check += ids[0]
+        if level >= 3:
+            hash_into(s, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
+        if level >= 4:
+            check += greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
+        if level >= 5:
+            q[a] = sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, -1.0, idx[a], sgn[a], k, k, a, q[a])
+    return check
+
+
+def _agent(env_id: str, hashing: str):
+    spec, coder, hasher, _ = build(_config(env_id, hashing))
+    agent = SarsaAgent(spec.n_actions, hasher, coder.tilings, seed=1, alpha=0.1, gamma=1.0, lambda_=0.9,
+                       epsilon=0.0, n_state_features=coder.n_features)
+    start = np.asarray(spec.fixed_start if spec.fixed_start is not None else (0.05, -0.03, 0.02, 0.04), np.float64)
+    return agent, coder, start
+
+
+def _stage_ns(env_id: str, hashing: str, level: int, seconds: float) -> float:
+    agent, coder, start = _agent(env_id, hashing)
+    n = 10_000
+    while True:
+        t0 = time.process_time()
+        _stage(level, ENVS[env_id], start, n, agent.state, agent.hsh, coder.kernel_args, agent.rng)
+        cpu = time.process_time() - t0
+        if cpu >= seconds / 4:
+            return cpu / n * 1e9
+        n = int(n * min(10.0, 1.5 * seconds / 4 / max(cpu, 1e-4)))
+
+
+def _loop_ns(env_id: str, hashing: str, seconds: float) -> float:
+    """Full run_episodes, per step, on the agent's own trajectory (with learning)."""
+    agent, coder, start = _agent(env_id, hashing)
+    episodes = 50
+    while True:
+        starts = np.tile(start, (episodes, 1))
+        r, ln = np.zeros(episodes), np.zeros(episodes, np.int64)
+        t0 = time.process_time()
+        _, steps, _ = run_episodes(ENVS[env_id], False, starts, 5000, -1, agent.state, agent.hsh, coder.kernel_args,
+                                   agent.rng, r, ln)
+        cpu = time.process_time() - t0
+        if cpu >= seconds / 4:
+            return cpu / steps * 1e9
+        episodes = int(episodes * min(10.0, 1.5 * seconds / 4 / max(cpu, 1e-4)))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,24 +152,58 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=2.0, help="CPU seconds per measurement (default: %(default)s)")
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default: %(default)s)")
     args = parser.parse_args(argv)
-    for method in METHODS:  # load the compiled code before anything is timed
-        run_trial(TrialConfig(hashing=method, m=1000, episodes=3, eval_episodes=0))
-    samples: dict[tuple[str, str], list[float]] = {(m, p): [] for m in METHODS for p in PATHS}
-    for _ in range(args.rounds):
+    for env_id in ENVS:  # compile everything before anything is timed
         for method in METHODS:
-            for path in PATHS:
-                samples[(method, path)].append(measure(method, path, args.seconds))
-    rows = {m: {p: statistics.median(samples[(m, p)]) for p in PATHS} for m in METHODS}
-    print("steps per CPU second")
-    print(f"{'hashing':<12}{'compiled':>14}{'generic':>14}{'pure python':>14}{'compiled/python':>18}")
-    for method, r in rows.items():
-        ratio = r["compiled"] / r["pure_python"]
-        print(f"{method:<12}{r['compiled']:>14,.0f}{r['generic']:>14,.0f}{r['pure_python']:>14,.0f}{ratio:>18.1f}")
+            run_trial(_config(env_id, method, episodes=2))
+            run_trial(_config(env_id, method, episodes=2, trace_threshold=0.01))
+            for level in range(1, 6):
+                agent, coder, start = _agent(env_id, method)
+                _stage(level, ENVS[env_id], start, 10, agent.state, agent.hsh, coder.kernel_args, agent.rng)
+    paths = {
+        "compiled": lambda env_id, m: _trial_rate(env_id, m, args.seconds),
+        "compiled, 0.01 cut-off": lambda env_id, m: _trial_rate(env_id, m, args.seconds, trace_threshold=0.01),
+        "generic": lambda env_id, m: _trial_rate(env_id, m, args.seconds / 2, path="generic"),
+    }
+    rates: dict[tuple[str, str, str], list[float]] = {}
+    stages: dict[tuple[str, int], list[float]] = {}
+    for r in range(args.rounds):
+        for env_id in ENVS:
+            for method in METHODS:
+                for name, fn in paths.items():
+                    rates.setdefault((env_id, method, name), []).append(fn(env_id, method))
+            for level in range(1, 6):
+                stages.setdefault((env_id, level), []).append(_stage_ns(env_id, "tug_of_war", level, args.seconds))
+            stages.setdefault((env_id, 6), []).append(_loop_ns(env_id, "tug_of_war", args.seconds))
+        for method in METHODS:
+            rates.setdefault(("MountainCar-v0", method, "pure python"), []).append(_python_rate(method, args.seconds))
+        print(f"round {r + 1}/{args.rounds} done", flush=True)
+    med = {key: statistics.median(v) for key, v in rates.items()}
+    print("\nsteps per CPU second (median of rounds)")
+    names = [*paths, "pure python"]
+    print(f"{'env':<16}{'hashing':<12}" + "".join(f"{n:>24}" for n in names))
+    for env_id in ENVS:
+        for method in METHODS:
+            cells = [med.get((env_id, method, n)) for n in names]
+            print(f"{env_id:<16}{method:<12}" + "".join(f"{c:>24,.0f}" if c else f"{'-':>24}" for c in cells))
+    print("\nper-step cost, compiled, tug-of-war (ns per step, median; each row adds one component)")
+    breakdown = {}
+    for env_id in ENVS:
+        prev = 0.0
+        print(f"{env_id}")
+        for level, name in enumerate([*STAGES, "full run_episodes (+ bookkeeping)"], start=1):
+            ns = statistics.median(stages[(env_id, level)])
+            print(f"  {name:<36}{ns:>9.1f}{ns - prev:>+9.1f}")
+            breakdown[f"{env_id} {name}"] = round(ns, 1)
+            prev = ns
+    mc = "MountainCar-v0"
     summary = {
-        "steps_per_cpu_second": rows,
-        "compiled_over_python": {m: rows[m]["compiled"] / rows[m]["pure_python"] for m in METHODS},
-        "generic_over_python": {m: rows[m]["generic"] / rows[m]["pure_python"] for m in METHODS},
-        "tug_of_war_cost_over_standard": rows["standard"]["compiled"] / rows["tug_of_war"]["compiled"],
+        "steps_per_cpu_second": {f"{e} {m} {n}": round(v) for (e, m, n), v in med.items()},
+        "compiled_over_python": {m: med[(mc, m, "compiled")] / med[(mc, m, "pure python")] for m in METHODS},
+        "tug_of_war_cost_over_standard": {
+            e: med[(e, "standard", "compiled")] / med[(e, "tug_of_war", "compiled")] for e in ENVS},
+        "exact_over_cut_off": {f"{e} {m}": med[(e, m, "compiled")] / med[(e, m, "compiled, 0.01 cut-off")]
+                               for e in ENVS for m in METHODS},
+        "ns_per_step": breakdown,
         "rounds": args.rounds,
     }
     print(json.dumps(summary))
