@@ -245,10 +245,10 @@ def atari_step(agent, params, buf, first, reward, screen, av_row, av_col, q, rng
             feat_b[j] = feat_b[j] * n_actions + a
     if first:
         clear_traces(b, tr, tg, agent.live, agent.slot, v)  # a cut (not terminal) episode leaves traces behind
-        make_current(agent.cur_idx, agent.cur_sgn, v, feat_b, feat_w, n, k, a, q[a])
+        make_current(agent.cur_idx, agent.cur_sgn, v, feat_b, feat_w, 0, n, k, a, q[a])
     else:
         q[a] = sarsa_step(b, tr, tg, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn, v, s, reward, feat_b, feat_w,
-                          n, k, a, q[a])
+                          0, n, k, a, q[a])
     return a
 
 

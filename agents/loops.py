@@ -87,8 +87,8 @@ def run_episodes(
     n_actions = s.n_actions
     obs = np.zeros(low.shape[0], dtype=np.float64)
     ids = np.zeros(k, dtype=np.int64)
-    idx = np.zeros((n_actions, k), dtype=np.int64)
-    sgn = np.zeros((n_actions, k), dtype=np.float64)
+    idx = np.zeros(n_actions * k, dtype=np.int64)
+    sgn = np.zeros(n_actions * k, dtype=np.float64)
     q = np.zeros(n_actions, dtype=np.float64)
     state = np.zeros(starts.shape[1], dtype=np.float64)
     n = starts.shape[0]
@@ -105,7 +105,7 @@ def run_episodes(
         tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
         hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
         a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
-        make_current(ci, cs, v, idx[a], sgn[a], k, k, a, q[a])
+        make_current(ci, cs, v, idx, sgn, a * k, k, k, a, q[a])
         ret = 0.0
         t = 0
         cut = False  # stopped by the step budget: not a finished episode
@@ -121,7 +121,7 @@ def run_episodes(
             # step, written out over the unpacked state
             hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
             a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
-            q[a] = sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, r, idx[a], sgn[a], k, k, a, q[a])
+            q[a] = sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, r, idx, sgn, a * k, k, k, a, q[a])
             if t >= max_episode_steps or v.diverged:
                 break
             if 0 <= step_budget <= total + t:

@@ -167,9 +167,11 @@ def rand_below(rng, n):
 
 @nb.njit(cache=True, inline="always")
 def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
-    """Hashed features of every action for the k active state-feature ids: fills idx[a, :k], sgn[a, :k].
+    """Hashed features of every action for the k active state-feature ids: fills idx/sgn[a * k + j].
 
-    Eq. (3)/(4): component i of phi~(s, a) is the sum of sgn[a, j] over j with idx[a, j] = i.
+    Eq. (3)/(4): component i of phi~(s, a) is the sum of sgn[a * k + j] over j with idx[a * k + j] = i.
+    The arrays are flat, and every consumer takes an offset (a * k), because a row view ``idx[a]`` is a
+    new array whose reference count numba maintains at every step.
     Non-empty tables ``tab_b``/``tab_s`` hold h and xi of every key of a small feature space,
     computed once per trial (``tabulate``), and replace the arithmetic.
     """
@@ -180,34 +182,34 @@ def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
             row = tab_b[ids[j]] * n_actions
             x = tab_s[ids[j]]
             for a in range(n_actions):
-                idx[a, j] = row + a
-                sgn[a, j] = x
+                idx[a * k + j] = row + a
+                sgn[a * k + j] = x
     elif tab_b.shape[0] > 0:
         for a in range(n_actions):
             for j in range(k):
                 key = ids[j] * n_actions + a
-                idx[a, j] = tab_b[key]
-                sgn[a, j] = tab_s[key]
+                idx[a * k + j] = tab_b[key]
+                sgn[a * k + j] = tab_s[key]
     elif not s.shared:
         for j in range(k):
             row = bucket(s.method, params, s.m, ids[j]) * n_actions
             x = sign(s.method, params, ids[j])
             for a in range(n_actions):
-                idx[a, j] = row + a
-                sgn[a, j] = x
+                idx[a * k + j] = row + a
+                sgn[a * k + j] = x
     else:
         for a in range(n_actions):
             for j in range(k):
                 key = ids[j] * n_actions + a
-                idx[a, j] = bucket(s.method, params, s.m, key)
-                sgn[a, j] = sign(s.method, params, key)
+                idx[a * k + j] = bucket(s.method, params, s.m, key)
+                sgn[a * k + j] = sign(s.method, params, key)
 
 
 @nb.njit(cache=True, inline="always")
-def q_of(b, tr, tg, g, idx, sgn, n):
-    """theta . phi~ over the n entries of (idx, sgn), with theta = b + tr * g - tg."""
+def q_of(b, tr, tg, g, idx, sgn, off, n):
+    """theta . phi~ over the n entries of (idx, sgn) from ``off``, with theta = b + tr * g - tg."""
     q = 0.0
-    for j in range(n):
+    for j in range(off, off + n):
         i = idx[j]
         q += sgn[j] * (b[i] + tr[i] * g - tg[i])
     return q
@@ -237,9 +239,10 @@ def epsilon_greedy(q, n_actions, epsilon, rng):
 
 @nb.njit(cache=True, inline="always")
 def greedy(b, tr, tg, v, s, idx, sgn, k, rng, q):
-    """Q(s, .) of hashed features idx/sgn [n_actions, k] into q, and the epsilon-greedy action."""
+    """Q(s, .) of the hashed features idx/sgn[a * k + j] into q, and the epsilon-greedy action."""
+    g = v.g
     for a in range(s.n_actions):
-        q[a] = q_of(b, tr, tg, v.g, idx[a], sgn[a], k)
+        q[a] = q_of(b, tr, tg, g, idx, sgn, a * k, k)
     return epsilon_greedy(q, s.n_actions, s.epsilon, rng)
 
 
@@ -287,7 +290,7 @@ def clear_traces(b, tr, tg, lv, sl, v):
 
 
 @nb.njit(cache=True, inline="always")
-def _update_deferred(b, tr, tg, lv, sl, v, s, idx, sgn, n, step_size):
+def _update_deferred(b, tr, tg, lv, sl, v, s, idx, sgn, off, n, step_size):
     """e <- c e + phi~, theta <- theta + step_size e, as the deferred identity (module docstring)."""
     if v.scale > ORIGIN_SPAN:
         _move_origin(b, tr, tg, lv, sl, v)
@@ -295,14 +298,14 @@ def _update_deferred(b, tr, tg, lv, sl, v, s, idx, sgn, n, step_size):
     scale = v.scale
     if s.replacing:
         # e_i <- phi~_i on the buckets phi~ touches: fold their past into base and restart their sums.
-        for j in range(n):
+        for j in range(off, off + n):
             i = idx[j]
             if tr[i] != 0.0 or tg[i] != 0.0:
                 b[i] += tr[i] * g - tg[i]
                 tg[i] = 0.0
                 tr[i] = 0.0
     live = v.n_live  # a local, not the record field: stores to lv/sl would force it to be reloaded
-    for j in range(n):
+    for j in range(off, off + n):
         i = idx[j]
         if sl[i] < 0:
             lv[live] = i
@@ -318,7 +321,7 @@ def _update_deferred(b, tr, tg, lv, sl, v, s, idx, sgn, n, step_size):
 
 
 @nb.njit(cache=True)
-def _update_threshold(b, tr, lv, sl, v, s, idx, sgn, n, step_size):
+def _update_threshold(b, tr, lv, sl, v, s, idx, sgn, off, n, step_size):
     """The opt-in cut-off of earlier versions: explicit traces (in tr), those below the threshold dropped."""
     decay = s.decay
     threshold = s.trace_threshold
@@ -339,7 +342,7 @@ def _update_threshold(b, tr, lv, sl, v, s, idx, sgn, n, step_size):
             tr[i] = x
             b[i] += step_size * x
             p += 1
-    for j in range(n):
+    for j in range(off, off + n):
         i = idx[j]
         if sl[i] < 0:
             lv[live] = i
@@ -351,26 +354,26 @@ def _update_threshold(b, tr, lv, sl, v, s, idx, sgn, n, step_size):
             b[i] -= step_size * tr[i]
             tr[i] = 0.0
     v.n_live = live
-    for j in range(n):
+    for j in range(off, off + n):
         i = idx[j]
         tr[i] += sgn[j]
         b[i] += step_size * sgn[j]
 
 
 @nb.njit(cache=True, inline="always")
-def update(b, tr, tg, lv, sl, v, s, idx, sgn, n, step_size):
-    """One eq. (2)/(5) update along phi~ = (idx, sgn)[:n]: e <- c e + phi~, then theta <- theta + step_size e.
+def update(b, tr, tg, lv, sl, v, s, idx, sgn, off, n, step_size):
+    """One eq. (2)/(5) update along phi~ = (idx, sgn)[off:off + n]: e <- c e + phi~, then theta += step_size e.
 
     ``step_size`` is (alpha / k) * delta.  Replacing traces set e_i = phi~_i on the buckets phi~ touches.
     """
     if s.decay == 0.0:
         # SARSA(0): e = phi~ exactly, replacing or not, so no trace is kept.
-        for j in range(n):
+        for j in range(off, off + n):
             b[idx[j]] += step_size * sgn[j]
     elif s.trace_threshold > 0.0:
-        _update_threshold(b, tr, lv, sl, v, s, idx, sgn, n, step_size)
+        _update_threshold(b, tr, lv, sl, v, s, idx, sgn, off, n, step_size)
     else:
-        _update_deferred(b, tr, tg, lv, sl, v, s, idx, sgn, n, step_size)
+        _update_deferred(b, tr, tg, lv, sl, v, s, idx, sgn, off, n, step_size)
 
 
 @nb.njit(cache=True, inline="always")
@@ -382,11 +385,11 @@ def _check_divergence(v, s, qv, delta):
 
 
 @nb.njit(cache=True, inline="always")
-def make_current(ci, cs, v, idx, sgn, n, k, a, qa):
-    """phi~(s_t, a_t) = (idx, sgn)[:n] with k active features, a_t = a and Q(s_t, a_t) = qa."""
+def make_current(ci, cs, v, idx, sgn, off, n, k, a, qa):
+    """phi~(s_t, a_t) = (idx, sgn)[off:off + n] with k active features, a_t = a and Q(s_t, a_t) = qa."""
     for j in range(n):
-        ci[j] = idx[j]
-        cs[j] = sgn[j]
+        ci[j] = idx[off + j]
+        cs[j] = sgn[off + j]
     v.n_entries = n
     v.n_active = k
     v.action = a
@@ -394,20 +397,20 @@ def make_current(ci, cs, v, idx, sgn, n, k, a, qa):
 
 
 @nb.njit(cache=True, inline="always")
-def sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, reward, idx, sgn, n, k, a, qa):
+def sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, reward, idx, sgn, off, n, k, a, qa):
     """The TD step of every agent: r_t observed and a_{t+1} chosen at the non-terminal s_{t+1}.
 
-    (idx, sgn)[:n] is phi~(s_{t+1}, a_{t+1}) with k active features and qa = Q(s_{t+1}, a_{t+1}) under
+    (idx, sgn)[off:off + n] is phi~(s_{t+1}, a_{t+1}) with k active features and qa = Q(s_{t+1}, a_{t+1}) under
     theta_t.  Learns along phi~(s_t, a_t), then makes s_{t+1}, a_{t+1} current; returns Q(s_{t+1}, a_{t+1})
     under the weights now in force.
     """
     if v.learning:
         delta = reward + s.gamma * qa - v.q_current
-        update(b, tr, tg, lv, sl, v, s, ci, cs, v.n_entries, s.alpha / v.n_active * delta)
+        update(b, tr, tg, lv, sl, v, s, ci, cs, 0, v.n_entries, s.alpha / v.n_active * delta)
         # Q(s', a') moved with theta; eq. (2) takes the next delta with theta_{t+1}.
-        qa = q_of(b, tr, tg, v.g, idx, sgn, n)
+        qa = q_of(b, tr, tg, v.g, idx, sgn, off, n)
         _check_divergence(v, s, qa, delta)
-    make_current(ci, cs, v, idx, sgn, n, k, a, qa)
+    make_current(ci, cs, v, idx, sgn, off, n, k, a, qa)
     return qa
 
 
@@ -416,8 +419,8 @@ def sarsa_end(b, tr, tg, lv, sl, ci, cs, v, s, reward):
     """Observe the final reward at a terminal state (delta = r - Q(s, a)), then clear the traces."""
     if v.learning:
         delta = reward - v.q_current
-        update(b, tr, tg, lv, sl, v, s, ci, cs, v.n_entries, s.alpha / v.n_active * delta)
-        _check_divergence(v, s, q_of(b, tr, tg, v.g, ci, cs, v.n_entries), delta)
+        update(b, tr, tg, lv, sl, v, s, ci, cs, 0, v.n_entries, s.alpha / v.n_active * delta)
+        _check_divergence(v, s, q_of(b, tr, tg, v.g, ci, cs, 0, v.n_entries), delta)
     clear_traces(b, tr, tg, lv, sl, v)
 
 
@@ -427,14 +430,14 @@ def sarsa_end(b, tr, tg, lv, sl, ci, cs, v, s, reward):
 def td_update(agent, idx, sgn, n, step_size):
     """``update`` on an AgentState: e <- c e + phi~, theta <- theta + step_size e."""
     update(agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.status[0], agent.settings,
-           idx, sgn, n, step_size)
+           idx, sgn, 0, n, step_size)
 
 
 @nb.njit(cache=True)
 def td_step(agent, reward, idx, sgn, n, k, a, qa):
     """``sarsa_step`` on an AgentState."""
     return sarsa_step(agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn,
-                      agent.status[0], agent.settings, reward, idx, sgn, n, k, a, qa)
+                      agent.status[0], agent.settings, reward, idx, sgn, 0, n, k, a, qa)
 
 
 @nb.njit(cache=True)
@@ -453,13 +456,13 @@ def end_traces(agent):
 @nb.njit(cache=True)
 def set_current(agent, idx, sgn, n, k, a, qa):
     """``make_current`` on an AgentState."""
-    make_current(agent.cur_idx, agent.cur_sgn, agent.status[0], idx, sgn, n, k, a, qa)
+    make_current(agent.cur_idx, agent.cur_sgn, agent.status[0], idx, sgn, 0, n, k, a, qa)
 
 
 @nb.njit(cache=True)
 def q_value(agent, idx, sgn, n):
     """Q(s, a) = theta . phi~(s, a), summed over the n entries of (idx, sgn)."""
-    return q_of(agent.base, agent.trace, agent.trace_g, agent.status[0].g, idx, sgn, n)
+    return q_of(agent.base, agent.trace, agent.trace_g, agent.status[0].g, idx, sgn, 0, n)
 
 
 @nb.njit(cache=True)
@@ -476,7 +479,7 @@ def begin_episode(agent, hsh, ids, k, idx, sgn, q, rng):
     clear_traces(b, tr, tg, lv, sl, v)  # a cut (not terminal) episode leaves traces behind
     hash_into(s, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
     a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
-    make_current(agent.cur_idx, agent.cur_sgn, v, idx[a], sgn[a], k, k, a, q[a])
+    make_current(agent.cur_idx, agent.cur_sgn, v, idx, sgn, a * k, k, k, a, q[a])
     return a
 
 
@@ -486,7 +489,7 @@ def step(agent, hsh, reward, ids, k, idx, sgn, q, rng):
     b, tr, tg, v, s = agent.base, agent.trace, agent.trace_g, agent.status[0], agent.settings
     hash_into(s, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
     a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
-    q[a] = sarsa_step(b, tr, tg, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn, v, s, reward, idx[a], sgn[a],
+    q[a] = sarsa_step(b, tr, tg, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn, v, s, reward, idx, sgn, a * k,
                       k, k, a, q[a])
     return a
 
@@ -585,8 +588,8 @@ class SarsaAgent:
             replacing=replacing, trace_threshold=trace_threshold, max_active=max_active,
         )
         self.rng = np.array([seed], dtype=np.uint64)
-        self.idx = np.zeros((n_actions, max_active), dtype=np.int64)
-        self.sgn = np.zeros((n_actions, max_active), dtype=np.float64)
+        self.idx = np.zeros(n_actions * max_active, dtype=np.int64)
+        self.sgn = np.zeros(n_actions * max_active, dtype=np.float64)
         self.q = np.zeros(n_actions, dtype=np.float64)
 
     @property
@@ -622,7 +625,8 @@ class SarsaAgent:
         """Q(s, .) for state-feature ids, without acting or learning."""
         ids = np.ascontiguousarray(ids, dtype=np.int64)
         k = ids.shape[0]
-        idx = np.zeros((self.n_actions, k), dtype=np.int64)
-        sgn = np.zeros((self.n_actions, k), dtype=np.float64)
+        idx = np.zeros(self.n_actions * k, dtype=np.int64)
+        sgn = np.zeros(self.n_actions * k, dtype=np.float64)
         hash_features(self.state, self.hsh, ids, k, idx, sgn)
-        return np.array([q_value(self.state, idx[a], sgn[a], k) for a in range(self.n_actions)])
+        return np.array([q_value(self.state, idx[a * k:(a + 1) * k], sgn[a * k:(a + 1) * k], k)
+                         for a in range(self.n_actions)])

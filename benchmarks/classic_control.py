@@ -8,7 +8,8 @@ repeated ``--rounds`` times, interleaved, and the median is reported.  Time is t
 time, so that other work on a shared machine skews the ratios less (every path is single-threaded).
 
 1. **Paths**: ``run_trial`` on the compiled path (exact traces, the default, and the opt-in 0.01
-   cut-off), on the generic gymnasium path, and the pure-Python baseline (Mountain Car only).
+   cut-off), on the generic gymnasium path, and, on Mountain Car only, the minimal independent
+   kernel (``benchmarks.minimal_kernel``, the ceiling) and the pure-Python baseline.
 2. **Breakdown** (compiled, Mountain Car and Acrobot, tug-of-war): the per-step cost of one kernel
    that does progressively more of a step, along a fixed trajectory of the energy-pumping policy
    (Mountain Car) or alternating torques (Acrobot): dynamics; + tile coding; + hash look-up; + Q of
@@ -35,6 +36,7 @@ from agents.config import TrialConfig
 from agents.loops import ACROBOT, MOUNTAIN_CAR, run_episodes
 from agents.sarsa import SarsaAgent, greedy, hash_into, sarsa_step
 from agents.trial import build, run_trial
+from benchmarks.minimal_kernel import minimal_sarsa
 from benchmarks.pure_python import PurePythonSarsa
 from features.tiles import tile_ids
 
@@ -59,6 +61,21 @@ def _trial_rate(env_id: str, hashing: str, seconds: float, **kw) -> float:
         episodes = int(episodes * min(10.0, 1.5 * seconds / max(cpu, 1e-3)))
 
 
+def _minimal_rate(hashing: str, seconds: float) -> float:
+    """Steps per CPU second of the minimal independent kernel (``benchmarks.minimal_kernel``)."""
+    _, coder, hasher, _ = build(_config("MountainCar-v0", hashing))
+    keys = np.arange(coder.n_features, dtype=np.int64)
+    buckets, signs = hasher.buckets(keys), hasher.signs(keys).astype(np.float64)
+    episodes = 20
+    while True:
+        t0 = time.process_time()
+        steps = minimal_sarsa(episodes, buckets, signs, 1000, 0.1, 0.9, 1)
+        cpu = time.process_time() - t0
+        if cpu >= seconds:
+            return steps / cpu
+        episodes = int(episodes * min(10.0, 1.5 * seconds / max(cpu, 1e-3)))
+
+
 def _python_rate(hashing: str, seconds: float) -> float:
     agent = PurePythonSarsa(hashing, 1000)
     steps = 0
@@ -78,8 +95,8 @@ def _stage(level, env, start, n_steps, agent, hsh, tiles, rng):
     k = offsets.shape[0]
     obs = np.zeros(low.shape[0])
     ids = np.zeros(k, np.int64)
-    idx = np.zeros((s.n_actions, k), np.int64)
-    sgn = np.zeros((s.n_actions, k))
+    idx = np.zeros(s.n_actions * k, np.int64)
+    sgn = np.zeros(s.n_actions * k)
     q = np.zeros(s.n_actions)
     state = start.copy()
     check = 0
@@ -107,7 +124,7 @@ def _stage(level, env, start, n_steps, agent, hsh, tiles, rng):
         if level >= 4:
             check += greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
         if level >= 5:
-            q[a] = sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, -1.0, idx[a], sgn[a], k, k, a, q[a])
+            q[a] = sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, -1.0, idx, sgn, a * k, k, k, a, q[a])
     return check
 
 
@@ -156,6 +173,7 @@ def main(argv: list[str] | None = None) -> int:
         for method in METHODS:
             run_trial(_config(env_id, method, episodes=2))
             run_trial(_config(env_id, method, episodes=2, trace_threshold=0.01))
+            _minimal_rate(method, 0.0)
             for level in range(1, 6):
                 agent, coder, start = _agent(env_id, method)
                 _stage(level, ENVS[env_id], start, 10, agent.state, agent.hsh, coder.kernel_args, agent.rng)
@@ -175,11 +193,13 @@ def main(argv: list[str] | None = None) -> int:
                 stages.setdefault((env_id, level), []).append(_stage_ns(env_id, "tug_of_war", level, args.seconds))
             stages.setdefault((env_id, 6), []).append(_loop_ns(env_id, "tug_of_war", args.seconds))
         for method in METHODS:
-            rates.setdefault(("MountainCar-v0", method, "pure python"), []).append(_python_rate(method, args.seconds))
+            mc_rates = ("MountainCar-v0", method)
+            rates.setdefault((*mc_rates, "minimal kernel"), []).append(_minimal_rate(method, args.seconds))
+            rates.setdefault((*mc_rates, "pure python"), []).append(_python_rate(method, args.seconds))
         print(f"round {r + 1}/{args.rounds} done", flush=True)
     med = {key: statistics.median(v) for key, v in rates.items()}
     print("\nsteps per CPU second (median of rounds)")
-    names = [*paths, "pure python"]
+    names = [*paths, "minimal kernel", "pure python"]
     print(f"{'env':<16}{'hashing':<12}" + "".join(f"{n:>24}" for n in names))
     for env_id in ENVS:
         for method in METHODS:
@@ -199,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = {
         "steps_per_cpu_second": {f"{e} {m} {n}": round(v) for (e, m, n), v in med.items()},
         "compiled_over_python": {m: med[(mc, m, "compiled")] / med[(mc, m, "pure python")] for m in METHODS},
+        "compiled_over_minimal_kernel": {m: med[(mc, m, "compiled")] / med[(mc, m, "minimal kernel")] for m in METHODS},
         "tug_of_war_cost_over_standard": {
             e: med[(e, "standard", "compiled")] / med[(e, "tug_of_war", "compiled")] for e in ENVS},
         "exact_over_cut_off": {f"{e} {m}": med[(e, m, "compiled")] / med[(e, m, "compiled, 0.01 cut-off")]
