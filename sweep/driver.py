@@ -6,6 +6,11 @@ couple of seconds) and logs each trial straight to MLflow.  The driver keeps at 
 progress bar, and replaces an actor whose worker process or node died, running the trial it lost
 again up to the sweep's ``max_retries``.
 
+``Driver.run`` has three steps: *resume* (read the store, refuse a conflicting file or a second live
+driver, claim the sweep), *execute* (Ray and the actors; Ctrl-C and SIGTERM stop it cleanly) and
+*finish* (check that the results are really in the store, end the parent run, print the summary).
+What a person sees is formatted by ``sweep.console``.
+
 Ray core rather than Ray Tune: the record of what has run is MLflow, which the driver reads to
 resume and the actors write to directly; Tune keeps its own experiment state (which on a
 multi-node cluster needs shared storage) and its trial model adds nothing to a fixed grid.
@@ -14,26 +19,33 @@ Exactly-once: before the sweep starts the driver reads which trial keys already 
 run and runs only the others.  A trial's run becomes FINISHED only after all its data is logged.
 A retried trial first looks for a FINISHED run of its key (its lost attempt may have finished
 after all) and marks the lost attempt's RUNNING run FAILED.  At the end the driver checks that
-no key has two FINISHED runs.
+no key has two FINISHED runs.  While it runs, the driver writes a heartbeat on the parent run, so
+that a second driver started on the same sweep is refused instead of doubling the work.
 """
 
 from __future__ import annotations
 
-import math
+import contextlib
 import os
+import shlex
 import signal
 import socket
+import ssl
 import sys
 import threading
 import time
+import urllib.error
+import urllib.request
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import IO, Any
 
 import ray
+from mlflow.entities import RunTag
 from ray.exceptions import RayError
 
+from sweep.console import Console, Live, progress_line, summary_text
 from sweep.spec import SweepSpec, Trial
 from sweep.tracking import (
     TAG_KEY,
@@ -42,22 +54,200 @@ from sweep.tracking import (
     TrialRecord,
     browse_hint,
     finished,
-    trial_params,
+    resume_conflicts,
+    retrying,
+    sqlite_path,
+    store_lock,
 )
 
-__all__ = ["Driver", "SweepStats", "ConflictError", "TrialWorker", "UNIT_SECONDS"]
+__all__ = [
+    "Driver",
+    "SweepStats",
+    "ConflictError",
+    "BusyError",
+    "TrackingUnreachable",
+    "TrialWorker",
+    "UNIT_SECONDS",
+    "check_ray_address",
+    "wait_for_tracking_server",
+    "embedded_ray_options",
+    "install_sigterm_handler",
+]
 
 UNIT_SECONDS = 2.0
 """Target duration of one work unit: long against Ray's per-call cost, short against the tail."""
 
 _POLL_SECONDS = 0.5
-_TTY_REFRESH = 0.5
-_LOG_REFRESH = 10.0
 _STARTUP_FAILURES = 3  # per slot, before the driver gives up on starting workers
+_QUIET_URLS = "MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT"
+
+TAG_DRIVER = "sweep.driver"  # on the parent run: host:pid of the driver that runs the sweep
+TAG_HEARTBEAT = "sweep.heartbeat"  # on the parent run: that driver's last sign of life (epoch s)
+HEARTBEAT_SECONDS = 10.0
+# A driver silent for this long is taken for dead (SIGKILL, a lost laptop), and its sweep may be
+# resumed.  On the driver's own host a dead pid is known at once, without waiting.
+HEARTBEAT_STALE_SECONDS = 4 * HEARTBEAT_SECONDS
+
+SERVER_WAIT_SECONDS = 120.0
+"""How long ``sweep run`` waits for a tracking server that accepts connections but does not answer
+yet: ``mlflow server`` binds its port long before its workers answer (measured: 27-45 s)."""
+_REFUSED_SECONDS = 5.0  # a port that refuses this long has no server behind it (it binds in ~3 s)
+_PROBE_SECONDS = 5.0
 
 
 class ConflictError(TrackingError):
     """The store already holds FINISHED trials under these keys, recorded with other settings."""
+
+
+class BusyError(ConflictError):
+    """Another live driver is running this sweep (its heartbeat on the parent run is recent)."""
+
+
+class TrackingUnreachable(TrackingError):
+    """The tracking server does not answer: nothing listens, or it is not an MLflow server."""
+
+
+# -------------------------------------------------------------------------------- preflight
+
+
+def check_ray_address(address: str | None, timeout: float = 5.0) -> None:
+    """Raise ConnectionError at once if nothing listens at a ``HOST:PORT`` Ray address.
+
+    Ray itself retries an unreachable address for minutes before it gives up.  ``auto`` and other
+    forms are left to Ray.
+    """
+    if not address:
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except OSError as err:
+        reason = err.strerror or type(err).__name__
+        raise ConnectionError(
+            f"nothing answers at {host}:{port} ({reason}); is the head node up (ray start --head)?"
+        ) from None
+
+
+def _probe(url: str, timeout: float) -> tuple[str, str]:
+    """("up" | "starting" | "refused" | "down", why) for one GET of a tracking server's /health."""
+    try:
+        with urllib.request.urlopen(url, timeout=timeout):  # noqa: S310 - the user's own tracking URI
+            return "up", ""
+    except urllib.error.HTTPError as err:
+        # Any answer below 500 comes from a live server (401: auth, 404: a proxy prefix); MLflow decides.
+        return ("starting", f"HTTP {err.code}") if err.code >= 500 else ("up", "")
+    except urllib.error.URLError as err:
+        reason = err.reason
+    except OSError as err:  # a timeout or reset while reading the answer
+        reason = err
+    if isinstance(reason, ConnectionRefusedError):
+        return "refused", "connection refused: nothing listens there"
+    if isinstance(reason, ssl.SSLError):
+        return "down", f"TLS failed ({getattr(reason, 'reason', None) or reason}); is it an http:// server?"
+    if isinstance(reason, TimeoutError | ConnectionResetError | ConnectionAbortedError):
+        return "starting", f"no answer within {timeout:.0f} s"
+    if isinstance(reason, socket.gaierror):
+        return "down", f"unknown host ({reason.strerror})"
+    return "down", str(reason)
+
+
+def wait_for_tracking_server(
+    uri: str, say: Callable[[str], None], wait: float = SERVER_WAIT_SECONDS, probe: float = _PROBE_SECONDS
+) -> None:
+    """Return once an ``http(s)://`` tracking server answers; other URIs return at once.
+
+    A server that accepts connections but does not answer yet is still starting: wait up to ``wait``
+    seconds, saying so.  A port that refuses connections for a few seconds, a TLS error or an unknown
+    host raise ``TrackingUnreachable`` within seconds instead of MLflow's minutes of retries.
+    """
+    if not uri.startswith(("http://", "https://")):
+        return
+    url = uri.rstrip("/") + "/health"
+    t0 = time.monotonic()
+    told = -1.0
+    while True:
+        state, why = _probe(url, probe)
+        waited = time.monotonic() - t0
+        if state == "up":
+            return
+        if state == "down" or (state == "refused" and waited >= _REFUSED_SECONDS) or waited >= wait:
+            raise TrackingUnreachable(f"the tracking server at {uri} does not answer: {why}")
+        if state == "starting" and (told < 0 or waited - told >= 15):
+            told = waited
+            say(f"waiting for the tracking server at {uri} ({why}; mlflow server needs up to a minute to start)")
+        time.sleep(0.5 if state == "refused" else 1.0)
+
+
+def embedded_ray_options() -> dict[str, Any]:
+    """``ray.init`` arguments of the embedded default: a fresh, private local Ray.
+
+    ``address="local"`` never joins a Ray that ``ray start --head`` left on the machine, nor follows a
+    stale ``ray_current_cluster`` file (which made ``ray.init()`` retry a dead head for minutes).
+    """
+    return {"address": "local", "include_dashboard": False}
+
+
+def install_sigterm_handler() -> None:
+    """Make SIGTERM (``ray job stop``, a scheduler) stop the sweep as Ctrl-C does."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _sigterm)
+
+
+def _sigterm(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _is_interrupt(err: BaseException) -> bool:
+    # ray.init's own SIGTERM handler calls sys.exit(15); a SIGTERM that lands while it is installed
+    # is a stop request all the same.
+    return isinstance(err, KeyboardInterrupt) or (isinstance(err, SystemExit) and err.code == signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def _claim_lock(uri: str) -> Iterator[None]:
+    """Serialise the check-and-claim of a sweep between drivers on one SQLite store.
+
+    Its own lock file (``<database>.driver.lock``), because ``Tracking.parent_run``, called inside,
+    takes the store's lock.  A tracking server has no such lock: two drivers started within the
+    same second may then both run, and the end-of-run deduplication keeps the record right.
+    """
+    path = sqlite_path(uri)
+    if path is None:
+        yield
+        return
+    with store_lock(path.with_name(path.name + ".driver")):
+        yield
+
+
+def _store_identity(uri: str) -> tuple[int, ...] | None:
+    """The SQLite file's (device, inode), or () if it is gone; None for other stores."""
+    path = sqlite_path(uri)
+    if path is None:
+        return None
+    try:
+        st = os.stat(path)
+    except OSError:
+        return ()
+    return (st.st_dev, st.st_ino)
+
+
+def _pid_dead_here(who: str) -> bool:
+    """True if ``host:pid`` names a process on this host that no longer exists (or this process)."""
+    host, _, pid = who.rpartition(":")
+    if host != socket.gethostname() or not pid.isdigit():
+        return False
+    if int(pid) == os.getpid():
+        return True  # an earlier Driver of this very process, which did not end its parent run
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return False
 
 
 # ---------------------------------------------------------------------------------- the actor
@@ -72,6 +262,8 @@ class TrialWorker:
     def __init__(
         self, tracking_uri: str, experiment_id: str, parent_id: str, name: str, feature_kind: str, every: int = 1
     ) -> None:
+        # MLflow prints two "View run" lines per finished run against a server: noise in job logs.
+        os.environ.setdefault(_QUIET_URLS, "true")
         self.tracking = Tracking(tracking_uri)
         self.every = every
         self.experiment_id = experiment_id
@@ -82,7 +274,7 @@ class TrialWorker:
         self._status: dict[str, Any] = {}
 
     def hello(self) -> dict[str, Any]:
-        import agents.trial  # noqa: F401 - pay the import (and compiled-kernel load) before the first unit
+        import trials.trial  # noqa: F401 - pay the import (and compiled-kernel load) before the first unit
 
         return {"pid": os.getpid(), "host": socket.gethostname(), "node": ray.get_runtime_context().get_node_id()}
 
@@ -113,7 +305,7 @@ class TrialWorker:
             self._status.update(episodes=episodes, total=total, steps=steps)
 
     def _run_one(self, trial: Trial, attempt: int, check: bool) -> TrialRecord:
-        from agents.trial import run_trial
+        from trials.trial import run_trial
 
         tr = self.tracking
         if check:
@@ -169,8 +361,8 @@ class _Slot:
 
 @dataclass
 class SweepStats:
-    """What one invocation of a sweep did.  ``exit_code``: 0 all trials FINISHED, 1 some failed,
-    130 interrupted."""
+    """What one invocation of a sweep did.  ``exit_code``: 0 all trials FINISHED, 1 some failed or
+    the results are not in the store (``store_error``), 130 interrupted."""
 
     name: str
     total: int
@@ -186,6 +378,7 @@ class SweepStats:
     trial_seconds: float = 0.0
     wall_seconds: float = 0.0
     interrupted: bool = False
+    store_error: str | None = None
     records: dict[str, TrialRecord] = field(default_factory=dict)
     failures: dict[str, str] = field(default_factory=dict)
     parent_run_id: str | None = None
@@ -203,28 +396,7 @@ class SweepStats:
     def exit_code(self) -> int:
         if self.interrupted:
             return 130
-        return 0 if self.finished == self.total else 1
-
-
-def check_ray_address(address: str | None, timeout: float = 5.0) -> None:
-    """Raise ConnectionError at once if nothing listens at a ``HOST:PORT`` Ray address.
-
-    Ray itself retries an unreachable address for minutes before it gives up.  ``auto`` and other
-    forms are left to Ray.
-    """
-    if not address:
-        return
-    host, sep, port = address.removeprefix("ray://").rpartition(":")
-    if not sep or not host or not port.isdigit():
-        return
-    try:
-        with socket.create_connection((host, int(port)), timeout=timeout):
-            pass
-    except OSError as err:
-        reason = err.strerror or type(err).__name__
-        raise ConnectionError(
-            f"nothing answers at {host}:{port} ({reason}); is the head node up (ray start --head)?"
-        ) from None
+        return 0 if self.finished == self.total and self.store_error is None else 1
 
 
 class Driver:
@@ -232,11 +404,14 @@ class Driver:
 
     :param spec: a validated sweep.
     :param tracking_uri: a resolved MLflow tracking URI (``tracking.resolve_tracking_uri``).
-    :param address: a Ray address (``auto``, ``HOST:PORT``); None starts an embedded local Ray,
-        unless ``RAY_ADDRESS`` is set or this process is already connected.
+    :param address: a Ray address (``auto``, ``HOST:PORT``); None starts a fresh private local Ray
+        (``embedded_ray_options``), unless ``RAY_ADDRESS`` is set or this process is already connected.
     :param max_concurrent: most trial actors at once (default: the cluster's CPUs).
     :param out: where the progress bar goes (stderr); the summary goes to ``summary_out``.
     :param on_tick: called with the driver on every scheduling step (tests use it to kill things).
+
+    The constructor checks the Ray address and waits for a tracking server before anything is
+    written, so that an unreachable one fails in seconds with one line.
     """
 
     def __init__(
@@ -258,10 +433,13 @@ class Driver:
         self.out = out if out is not None else sys.stderr
         self.summary_out = summary_out if summary_out is not None else sys.stdout
         self.on_tick = on_tick
+        self.console = Console(self.out)
         self._ray_address = address or os.environ.get("RAY_ADDRESS") or None
         if not ray.is_initialized():
             # Before the store is touched: a bad address leaves no runs behind.
             check_ray_address(self._ray_address)
+        wait_for_tracking_server(tracking_uri, self._print)
+        os.environ.setdefault(_QUIET_URLS, "true")  # before ray.init: the embedded Ray's workers inherit it
         self.tracking = Tracking(tracking_uri)
         self.slots: list[_Slot] = []
         self.stats = SweepStats(spec.name, len(spec.trials))
@@ -271,128 +449,158 @@ class Driver:
         self._unit_est: float | None = None
         self._steps_done = 0
         self._t0 = 0.0
-        self._last_draw = 0.0
-        self._tty = bool(getattr(self.out, "isatty", lambda: False)())
+        self._beat = 0.0
         self._startup_failures = 0
         self._owns_ray = False
         self._worker_cls: Any = None
         self._experiment_id = ""
         self._parent_id = ""
-        self._previous: dict[str, dict[str, float]] = {}
+        self._store_id: tuple[int, ...] | None = None
+        self._shielded: dict[int, Any] | None = None
 
     # -- the whole sweep --------------------------------------------------------------------
 
     def run(self) -> SweepStats:
         t_start = time.perf_counter()
+        todo = self._resume()
+        try:
+            status = self._execute(todo)
+            self._finish(status, t_start)
+        finally:
+            self._unshield()
+        return self.stats
+
+    # -- step 1: resume ---------------------------------------------------------------------
+
+    def _resume(self) -> list[Trial]:
+        """Read what the store holds, refuse a conflict or a live driver, and claim the sweep."""
         spec, tr, st = self.spec, self.tracking, self.stats
         tr.prepare()
+        self._store_id = _store_identity(self.uri)
         self._experiment_id = exp = tr.experiment_id(spec.name) or ""
-        runs = tr.trial_runs(exp)
+        self._check_conflicts(tr.trial_runs(exp))
+        with _claim_lock(self.uri):
+            self._check_busy(exp)
+            self._parent_id = tr.parent_run(exp, spec)
+            self._heartbeat(force=True)
+        runs = tr.trial_runs(exp)  # again: until the claim, another driver may have been finishing
         done = finished(runs)
-        self._check_conflicts(done)
         for run in runs:
             key = run.data.tags.get(TAG_KEY, "")
             self._prior_runs[key] = self._prior_runs.get(key, 0) + 1
         stale = tr.mark_lost(runs, "attempt lost: a previous sweep driver stopped before the trial finished")
-        self._parent_id = tr.parent_run(exp, spec)
         st.parent_run_id, st.experiment_id = self._parent_id, exp
-
         todo = [t for t in spec.trials if t.key not in done]
         st.already_done = len(spec.trials) - len(todo)
-        self._previous = {t.key: dict(done[t.key].data.metrics) for t in spec.trials if t.key in done}
         for t in spec.trials:
             if t.key in done:
-                st.records[t.key] = TrialRecord(
-                    t.key,
-                    done[t.key].data.tags.get("outcome", "completed"),
-                    done[t.key].info.run_id,
-                    metrics=self._previous[t.key],
-                )
+                run = done[t.key]
+                outcome = run.data.tags.get("outcome", "completed")
+                st.records[t.key] = TrialRecord(t.key, outcome, run.info.run_id, metrics=dict(run.data.metrics))
         self._print(
             f"sweep {spec.name}: {len(spec.trials)} trials, {st.already_done} already FINISHED, {len(todo)} to run"
             + (f" ({stale} stale runs marked FAILED)" if stale else "")
         )
-        status = "FINISHED"
-        try:
-            if todo:
-                self._queue.extend((t, self._prior_runs.get(t.key, 0) + 1, False) for t in todo)
-                self._connect()
-                self._schedule()
-        except KeyboardInterrupt:
-            st.interrupted = True
-            status = "KILLED"
-            self._interrupt()
-        except BaseException:
-            # The driver itself failed (no workers could start, the cluster went away, ...):
-            # leave nothing RUNNING, so that the next run resumes cleanly.
-            self._stop_workers()
-            try:
-                running = [r for r in tr.trial_runs(exp) if r.info.status == "RUNNING"]
-                tr.mark_lost(running, "attempt lost: the sweep driver failed")
-                tr.end_parent(self._parent_id, "FAILED", {})
-            except Exception:
-                pass
-            raise
-        finally:
-            self._stop_workers()
-            if self._owns_ray:
-                ray.shutdown()
-        duplicates = tr.deduplicate(exp)
-        if duplicates:
-            self._print(f"warning: {duplicates} duplicate FINISHED runs were found and demoted to KILLED")
-        if not st.interrupted and st.finished < st.total:
-            status = "FAILED"
-        st.wall_seconds = time.perf_counter() - t_start
-        tr.end_parent(
-            self._parent_id,
-            status,
-            {
-                "trials_total": st.total,
-                "trials_finished": st.finished,
-                "trials_failed": st.total - st.finished,
-                "trials_diverged": sum(1 for r in st.records.values() if r.status == "diverged"),
-                "steps_per_second": st.steps_per_second,
-                "wall_seconds": st.wall_seconds,
-            },
-        )
-        self._summary()
-        return st
+        return todo
 
-    def _check_conflicts(self, done: dict[str, Any]) -> None:
-        """Refuse to resume over FINISHED trials recorded with other settings under the same keys."""
-        diffs = []
-        for t in self.spec.trials:
-            run = done.get(t.key)
-            if run is None:
-                continue
-            want = trial_params(t.config, self.spec.feature_kind)
-            for k, v in want.items():
-                have = run.data.params.get(k)
-                if k != "version" and have is not None and have != v:
-                    diffs.append(f"{t.key}: {k} was {have}, the file now gives {v}")
-                    break
+    def _check_busy(self, experiment_id: str) -> None:
+        """Refuse to run a sweep whose parent run a live driver is heartbeating."""
+        parent = self.tracking.find_parent(experiment_id)
+        if parent is None:
+            return
+        run = retrying(self.tracking.client.get_run, parent)
+        who, beat = run.data.tags.get(TAG_DRIVER, ""), run.data.tags.get(TAG_HEARTBEAT, "")
+        if run.info.status != "RUNNING" or not who or not beat.replace(".", "", 1).isdigit():
+            return
+        age = max(time.time() - float(beat), 0.0)
+        if age > HEARTBEAT_STALE_SECONDS or _pid_dead_here(who):
+            return
+        raise BusyError(
+            f"another driver ({who}) is running sweep {self.spec.name!r} (its last heartbeat was {age:.0f} s "
+            f"ago). Wait for it to finish, or stop it (Ctrl-C, ray job stop). A driver that was killed is "
+            f"taken for dead {HEARTBEAT_STALE_SECONDS:.0f} s after its last heartbeat."
+        )
+
+    def _heartbeat(self, force: bool = False) -> None:
+        now = time.time()
+        if not force and now - self._beat < HEARTBEAT_SECONDS:
+            return
+        self._beat = now
+        tags = [RunTag(TAG_DRIVER, f"{socket.gethostname()}:{os.getpid()}"), RunTag(TAG_HEARTBEAT, f"{now:.0f}")]
+        try:
+            retrying(self.tracking.client.log_batch, self._parent_id, tags=tags, attempts=2)
+        except Exception as err:  # a missed beat only weakens the guard against a second driver
+            if force:
+                raise
+            self._print(f"note: could not record the driver's heartbeat: {_short(err)}")
+
+    def _check_conflicts(self, runs: list[Any]) -> None:
+        """Refuse to resume over FINISHED trials that the file no longer describes."""
+        diffs = resume_conflicts(self.spec, runs)
         if diffs:
             more = f" (and {len(diffs) - 3} more)" if len(diffs) > 3 else ""
             raise ConflictError(
-                f"sweep {self.spec.name!r} already has FINISHED trials under these keys with other settings: "
+                f"sweep {self.spec.name!r} already has FINISHED trials that this file does not describe: "
                 + "; ".join(diffs[:3])
                 + more
                 + ". Give the sweep a new name to run the new settings."
             )
 
+    # -- step 2: execute --------------------------------------------------------------------
+
+    def _execute(self, todo: list[Trial]) -> str:
+        """Run the trials on Ray; returns the parent run's status (KILLED when interrupted)."""
+        if not todo:
+            return "FINISHED"
+        self._queue.extend((t, self._prior_runs.get(t.key, 0) + 1, False) for t in todo)
+        try:
+            self._connect()
+            self._schedule()
+        except BaseException as err:
+            if not _is_interrupt(err):
+                self._abandon()
+                raise
+            self.stats.interrupted = True
+            self._interrupt()
+            return "KILLED"
+        finally:
+            self._stop_workers()
+            if self._owns_ray:
+                ray.shutdown()
+        return "FINISHED"
+
     def _connect(self) -> None:
-        if not ray.is_initialized():
-            if self._ray_address:
-                ray.init(address=self._ray_address)
-            else:
-                # The embedded default: a private local Ray with no dashboard.
-                ray.init(include_dashboard=False)
-            self._owns_ray = True
-        elif self.address:
-            self._print("note: already connected to Ray; --address ignored")
+        if ray.is_initialized():
+            if self.address:
+                self._print("note: already connected to Ray; --address ignored")
+        else:
+            self._owns_ray = True  # set first: a Ray half-started by an interrupted init is shut down too
+            handler = signal.getsignal(signal.SIGTERM)
+            try:
+                if self._ray_address:
+                    ray.init(address=self._ray_address)
+                else:
+                    ray.init(**embedded_ray_options())
+            finally:
+                # ray.init installs its own SIGTERM handler (sys.exit(15)), and Ray's C++ core one that
+                # dumps a stack: put the caller's back, so that SIGTERM stops the sweep as Ctrl-C does.
+                if handler is not None and threading.current_thread() is threading.main_thread():
+                    signal.signal(signal.SIGTERM, handler)
         self._worker_cls = ray.remote(TrialWorker).options(num_cpus=1, max_concurrency=2, max_restarts=0)
 
-    # -- scheduling -------------------------------------------------------------------------
+    def _abandon(self) -> None:
+        """The driver itself failed (no workers could start, the cluster went away, ...): leave
+        nothing RUNNING, so that the next run resumes cleanly."""
+        self._stop_workers()
+        tr = self.tracking
+        try:
+            running = [r for r in tr.trial_runs(self._experiment_id) if r.info.status == "RUNNING"]
+            tr.mark_lost(running, "attempt lost: the sweep driver failed")
+            tr.end_parent(self._parent_id, "FAILED", {})
+        except Exception:
+            pass
+
+    # -- step 2: scheduling -------------------------------------------------------------------------
 
     def _target(self) -> int:
         cpus = int(ray.cluster_resources().get("CPU", 0))
@@ -423,6 +631,7 @@ class Driver:
                     self._handle(set(ready) | set(more))
             else:
                 time.sleep(0.2)
+            self._heartbeat()
             if self.on_tick is not None:
                 self.on_tick(self)
             self._draw()
@@ -584,99 +793,133 @@ class Driver:
                 pass
 
     def _interrupt(self) -> None:
-        """Ctrl-C: stop the actors, then mark what they left RUNNING as KILLED (resumable)."""
+        """Ctrl-C or SIGTERM: stop the actors, then mark what they left RUNNING as KILLED (resumable)."""
+        self._shield()
         self._print("\ninterrupted: stopping the trial workers ...")
         self._stop_workers()
         running = [r for r in self.tracking.trial_runs(self._experiment_id) if r.info.status == "RUNNING"]
-        n = self.tracking.mark_lost(running, "interrupted (Ctrl-C)", status="KILLED")
+        n = self.tracking.mark_lost(running, "interrupted (Ctrl-C or SIGTERM)", status="KILLED")
         self._print(f"stopped; {n} unfinished trial runs marked KILLED. Run the same command again to resume.")
+
+    def _shield(self) -> None:
+        """From here on a second Ctrl-C or SIGTERM only says to wait: cut short, the clean-up would
+        leave the parent run RUNNING and print no summary."""
+        if self._shielded is not None or threading.current_thread() is not threading.main_thread():
+            return
+
+        def wait(signum: int, frame: Any) -> None:
+            self._print("still stopping: the runs are being closed in the store; please wait")
+
+        self._shielded = {s: signal.signal(s, wait) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def _unshield(self) -> None:
+        for s, handler in (self._shielded or {}).items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+        self._shielded = None
+
+    # -- step 3: finish ---------------------------------------------------------------------
+
+    def _finish(self, status: str, t_start: float) -> None:
+        """Demote duplicates, check the results are in the store, end the parent run, print the summary."""
+        self._shield()
+        st, tr = self.stats, self.tracking
+        duplicates = tr.deduplicate(self._experiment_id)
+        if duplicates:
+            self._print(f"warning: {duplicates} duplicate FINISHED runs were found and demoted to KILLED")
+        st.store_error = self._verify_store()
+        if st.store_error:
+            self._print(f"error: {st.store_error}")
+        if not st.interrupted and (st.finished < st.total or st.store_error):
+            status = "FAILED"
+        st.wall_seconds = time.perf_counter() - t_start
+        try:
+            tr.end_parent(self._parent_id, status, self._parent_metrics())
+        except Exception:
+            if st.store_error is None:
+                raise  # with the store gone the error above already says why
+        self._summary()
+
+    def _parent_metrics(self) -> dict[str, float]:
+        st = self.stats
+        return {
+            "trials_total": st.total,
+            "trials_finished": st.finished,
+            "trials_failed": st.total - st.finished,
+            "trials_diverged": sum(1 for r in st.records.values() if r.status == "diverged"),
+            "steps_per_second": st.steps_per_second,
+            "wall_seconds": st.wall_seconds,
+        }
+
+    def _verify_store(self) -> str | None:
+        """Check that the store still holds the sweep's FINISHED runs.
+
+        An SQLite database deleted (or replaced) mid-sweep keeps answering from the connections that
+        are open on it, so every write seems to succeed; only a look at the file itself tells.
+        """
+        path = sqlite_path(self.uri)
+        if self._store_id is not None and _store_identity(self.uri) != self._store_id:
+            return (
+                f"the database {path} was deleted or replaced while the sweep ran, so the results of this run "
+                "are not in it; run the same command again to run those trials again"
+            )
+        want = {k for k, r in self.stats.records.items() if r.status in ("completed", "diverged", "skipped")}
+        try:
+            have = set(finished(self.tracking.trial_runs(self._experiment_id)))
+        except Exception as err:
+            return f"cannot read the store {self.uri} to check the results: {_short(err)}"
+        missing = want - have
+        if missing:
+            return (
+                f"{len(missing)} of the {len(want)} FINISHED trial runs of this sweep are not in the store "
+                f"{self.uri} (e.g. {sorted(missing)[0]}); was it reset while the sweep ran?"
+            )
+        return None
 
     # -- output -------------------------------------------------------------------------------
 
     def _print(self, line: str) -> None:
-        if self._tty:
-            self.out.write("\r\x1b[2K")
-        self.out.write(line + "\n")
-        self.out.flush()
-        self._last_draw = 0.0 if self._tty else self._last_draw
+        self.console.print(line)
 
-    def progress_line(self) -> str:
-        st = self.stats
-        elapsed = max(time.perf_counter() - self._t0, 1e-9)
+    def _live(self) -> Live:
         running = [s for s in self.slots if s.unit_ref is not None]
-        live_steps = sum(int(s.status.get("unit_steps", 0)) + int(s.status.get("steps", 0)) for s in running)
+        steps = sum(int(s.status.get("unit_steps", 0)) + int(s.status.get("steps", 0)) for s in running)
         frac = sum(
             s.status.get("episodes", 0) / max(s.status.get("total", 1), 1) for s in running if s.status.get("key")
         )
-        todo = st.total - st.already_done
-        settled = st.completed + st.diverged + st.failed
-        rate = (settled + frac) / elapsed
-        remaining = max(todo - settled - frac, 0.0)
-        eta = _clock(remaining / rate) if rate > 0 and settled + frac > 0 else "--:--"
-        sps = (self._steps_done + live_steps) / elapsed
-        width = 24
-        filled = int(width * (st.already_done + settled) / max(st.total, 1))
-        bar = "#" * filled + "-" * (width - filled)
-        return (
-            f"[{bar}] {st.already_done + settled}/{st.total} done | {len(running)} running | "
-            f"{st.failed} failed | {_si(sps)} steps/s | ETA {eta}"
-        )
+        return Live(len(running), steps, frac)
+
+    def progress_line(self) -> str:
+        return progress_line(self.stats, self._live(), self._steps_done, time.perf_counter() - self._t0)
 
     def _draw(self, final: bool = False) -> None:
-        now = time.perf_counter()
-        if not final and now - self._last_draw < (_TTY_REFRESH if self._tty else _LOG_REFRESH):
-            return
-        self._last_draw = now
-        line = self.progress_line()
-        if self._tty:
-            self.out.write("\r\x1b[2K" + line + ("\n" if final else ""))
-        else:
-            self.out.write(line + "\n")
-        self.out.flush()
+        self.console.draw(self.progress_line, final)
+
+    def resume_command(self) -> str:
+        """The command that resumes this sweep with the options it was given."""
+        cmd = ["sweep", "run", self.spec.source or self.spec.name]
+        if self.address:
+            cmd += ["--address", self.address]
+        cmd += ["--tracking-uri", self.uri]
+        if self.max_concurrent is not None:
+            cmd += ["--max-concurrent", str(self.max_concurrent)]
+        return shlex.join(cmd)
 
     def _summary(self) -> None:
-        from sweep.stats import mean_ci
-
         st, spec = self.stats, self.spec
-        rows = []
-        for cell in spec.cells:
-            keys = [t.key for t in spec.trials if t.cell == cell]
-            recs = [st.records.get(k) for k in keys]
-            fin = [r for r in recs if r is not None and r.status in ("completed", "diverged", "skipped")]
-            scores = [r.metrics["final_score"] for r in fin if r.metrics and "final_score" in r.metrics]
-            evals = [r.metrics["eval_return_mean"] for r in fin if r.metrics and "eval_return_mean" in r.metrics]
-            diverged = sum(1 for r in fin if r.status == "diverged")
-            row = dict(kv.split("=", 1) for kv in cell.split(","))
-            row.update(
-                finished=f"{len(fin)}/{len(keys)}",
-                diverged=str(diverged),
-                failed=str(sum(1 for r in recs if r is not None and r.status == "failed")),
-                final_score=_pm(*mean_ci(scores)[:2]),
-                eval_return=_pm(*mean_ci(evals)[:2]),
-            )
-            rows.append(row)
-        out = self.summary_out
-        out.write(_table(rows) + "\n")
-        verb = "interrupted" if st.interrupted else "done"
-        out.write(
-            f"{verb}: {st.finished}/{st.total} trials FINISHED ({st.already_done} before this run), "
-            f"{st.total - st.finished} not finished, {st.retried} retried after {st.lost_workers} lost workers; "
-            f"{_si(st.steps_per_second)} agent steps/s over {st.trial_seconds:.1f} s"
-            + (
-                f"; MLflow logging took {100 * st.log_seconds / (st.log_seconds + st.compute_seconds):.0f}% "
-                "of worker time\n"
-                if st.compute_seconds >= 1.0
-                else "\n"
-            )
-        )
-        for key, why in st.failures.items():
-            out.write(f"  failed: {key}: {why}\n")
-        out.write(f"browse:  {browse_hint(self.uri)}\n")
-        src = spec.source or spec.name
-        out.write(f"report:  sweep report {src} --tracking-uri {self.uri}\n")
-        if st.interrupted or st.finished < st.total:
-            out.write(f"resume:  sweep run {src} --tracking-uri {self.uri}\n")
-        out.flush()
+        cell_keys: dict[str, list[str]] = {}
+        for t in spec.trials:
+            cell_keys.setdefault(t.cell, []).append(t.key)
+        src = shlex.quote(spec.source or spec.name)
+        hints = [
+            f"browse:  {browse_hint(self.uri)}",
+            f"report:  sweep report {src} --tracking-uri {shlex.quote(self.uri)}",
+        ]
+        if st.interrupted or st.exit_code != 0:
+            hints.append(f"resume:  {self.resume_command()}")
+        if st.store_error:
+            hints.append(f"ERROR:   {st.store_error}")
+        self.summary_out.write(summary_text(st, spec.cells, cell_keys, hints))
+        self.summary_out.flush()
 
 
 # ----------------------------------------------------------------------------------- helpers
@@ -686,47 +929,3 @@ def _short(err: BaseException) -> str:
     text = str(err).strip().splitlines()
     first = text[0] if text else type(err).__name__
     return f"{type(err).__name__}: {first[:200]}"
-
-
-def _clock(seconds: float) -> str:
-    if not math.isfinite(seconds):
-        return "--:--"
-    s = int(round(seconds))
-    h, rem = divmod(s, 3600)
-    m, s = divmod(rem, 60)
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m:02d}:{s:02d}"
-
-
-def _si(x: float) -> str:
-    for unit, scale in (("G", 1e9), ("M", 1e6), ("k", 1e3)):
-        if abs(x) >= scale:
-            return f"{x / scale:.2f}{unit}"
-    return f"{x:.0f}"
-
-
-def _pm(mean: float, ci: float) -> str:
-    if not math.isfinite(mean):
-        return "-"
-    if not math.isfinite(ci):
-        return f"{mean:.1f}"
-    return f"{mean:.1f} ± {ci:.1f}"
-
-
-def _table(rows: list[dict[str, str]]) -> str:
-    if not rows:
-        return "(no trials)"
-    cols = list(dict.fromkeys(k for r in rows for k in r))
-    width = {c: max(len(c), *(len(r.get(c, "")) for r in rows)) for c in cols}
-    lines = ["  ".join(c.ljust(width[c]) for c in cols), "  ".join("-" * width[c] for c in cols)]
-    lines += ["  ".join(r.get(c, "").ljust(width[c]) for c in cols) for r in rows]
-    return "\n".join(lines)
-
-
-def install_sigterm_handler() -> None:
-    """Make SIGTERM (``ray job stop``, a scheduler) stop the sweep as Ctrl-C does."""
-
-    def handler(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, handler)

@@ -1,18 +1,27 @@
 """``sweep run FILE``: run every trial of a sweep file on Ray, recording each in MLflow.
 
 Exit codes: 0 every trial has a FINISHED run; 1 some trial failed (its FAILED run holds the
-traceback); 2 the file is invalid or conflicts with what the store holds (nothing was started);
-130 interrupted (rerun the same command to resume).
+traceback), the store or cluster cannot be reached, or the results are not in the store at the end;
+2 the file is invalid, conflicts with what the store holds, or another driver is running the sweep
+(nothing was started); 130 interrupted by Ctrl-C or SIGTERM (rerun the same command to resume).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from sweep.cli import load_spec_or_fail, tracking_uri_or_fail
 
-__all__ = ["add_parser", "main"]
+__all__ = ["add_parser", "main", "LOOPBACK_ONLY"]
+
+# Ray (2.61) binds its gRPC services, agents and metrics servers to all interfaces and to the machine's
+# address, with no setting to bind them elsewhere.  Off Windows and macOS, this variable makes Ray take
+# 127.0.0.1 as the node's address, and then every one of them listens on 127.0.0.1 (measured with ss).
+# Ray reads it when it is imported, so it is set before the driver imports Ray, and only for the
+# embedded Ray: a Ray cluster must listen where its other nodes can reach it.
+LOOPBACK_ONLY = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 
 
 def _positive(text: str) -> int:
@@ -61,16 +70,20 @@ def main(args: argparse.Namespace) -> int:
         print(f"{len(spec.trials)} trials in {len(spec.cells)} cells; sweep (MLflow experiment) {spec.name!r}")
         return 0
 
-    from sweep.driver import ConflictError, Driver, install_sigterm_handler
+    _embedded_ray_on_loopback(args.address)
+    from sweep.driver import ConflictError, Driver, TrackingUnreachable, install_sigterm_handler
     from sweep.tracking import TrackingError
 
     uri = tracking_uri_or_fail(args.tracking_uri)
-    install_sigterm_handler()
+    install_sigterm_handler()  # the driver puts it back after ray.init, which replaces it
     try:
         stats = Driver(spec, uri, address=args.address, max_concurrent=args.max_concurrent).run()
-    except ConflictError as err:
+    except ConflictError as err:  # also BusyError: another driver is running this sweep
         print(f"sweep run: {args.file}: name: {err}", file=sys.stderr)
         return 2
+    except TrackingUnreachable as err:
+        print(f"sweep run: --tracking-uri: {err}", file=sys.stderr)
+        return 1
     except TrackingError as err:
         print(f"sweep run: {err}", file=sys.stderr)
         return 1
@@ -81,3 +94,9 @@ def main(args: argparse.Namespace) -> int:
         print("sweep run: interrupted", file=sys.stderr)
         return 130
     return stats.exit_code
+
+
+def _embedded_ray_on_loopback(address: str | None) -> None:
+    if address or os.environ.get("RAY_ADDRESS") or "ray" in sys.modules:
+        return  # joining a cluster, or too late: Ray has read its settings already
+    os.environ.setdefault(LOOPBACK_ONLY, "0")

@@ -1,0 +1,703 @@
+"""``sweep.driver`` end to end, on a real local Ray and a real SQLite MLflow store.
+
+Nothing is mocked: trials run ``trials.trial.run_trial`` in Ray actors that log to MLflow; worker
+processes and drivers are stopped with real signals.  A test that needs a Ray of its own (a head
+started with ``ray start``, or the driver's embedded Ray) runs it in a session of its own and, at
+the end, kills exactly the processes of that session, by PID.
+
+Most tests share the session's 2-CPU Ray (``ray_local``) and keep the trials few and short; the
+expensive part of a driver run is starting its actors (about 2 s each), so each test runs as few
+drivers as it can.
+"""
+
+from __future__ import annotations
+
+import csv
+import http.server
+import io
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+
+import gymnasium
+import pytest
+
+from sweep.driver import (
+    ConflictError,
+    Driver,
+    TrackingUnreachable,
+    embedded_ray_options,
+    wait_for_tracking_server,
+)
+from sweep.spec import load_spec, parse_spec
+from sweep.tracking import TAG_ERROR, TAG_KEY, TAG_PARENT, Tracking
+
+REPO = Path(__file__).resolve().parents[1]
+
+SMALL = """\
+name: {name}
+seed: 7
+env: {{id: MountainCar-v0, max_episode_steps: 2000}}
+features: {{kind: tiles, tilings: 10, bins: 9}}
+hashing: [standard, tug_of_war]
+m: [50, 200]
+alpha: 0.5
+lambda: 0.9
+episodes: 20
+eval_episodes: 3
+trials: {trials}
+"""
+
+# alpha = 0: nothing is learned, so every episode runs to the 5,000-step cap and each trial takes
+# ~2 s, long enough to be stopped part-way, with numbers that do not depend on the learner's tuning.
+LONG = """\
+name: {name}
+seed: 11
+env: {{id: MountainCar-v0, max_episode_steps: 5000}}
+features: {{kind: tiles, tilings: 10, bins: 9}}
+hashing: [standard, tug_of_war]
+m: [50, 200]
+alpha: 0.0
+episodes: 400
+eval_episodes: 2
+trials: 1
+max_retries: 2
+"""
+
+# One short trial: for the tests whose point is how the driver starts, not what it runs.
+TINY = """\
+name: {name}
+env: {{id: MountainCar-v0, max_episode_steps: 200}}
+hashing: standard
+m: 50
+alpha: 0.5
+episodes: 3
+eval_episodes: 1
+"""
+
+PARAMS = {
+    "env_id", "hashing", "m", "alpha", "lambda", "gamma", "epsilon", "episodes", "eval_episodes", "seed",
+    "hash_seed", "features", "tilings", "bins", "low", "high", "version",
+}  # fmt: skip
+
+
+# ----------------------------------------------------------------------------------- helpers
+
+
+def _run(spec, uri, **kw):
+    return Driver(spec, uri, out=io.StringIO(), summary_out=io.StringIO(), **kw).run()
+
+
+def _trial_runs(uri, name):
+    tr = Tracking(uri)
+    exp = tr.experiment_id(name, create=False)
+    return [] if exp is None else tr.trial_runs(exp)
+
+
+def _finished_per_key(uri, name) -> Counter:
+    return Counter(r.data.tags[TAG_KEY] for r in _trial_runs(uri, name) if r.info.status == "FINISHED")
+
+
+def _assert_exactly_once(uri, spec):
+    per_key = _finished_per_key(uri, spec.name)
+    assert per_key == Counter({t.key: 1 for t in spec.trials})
+    assert not [r for r in _trial_runs(uri, spec.name) if r.info.status == "RUNNING"]
+
+
+def _parent_status(uri, name) -> str:
+    tr = Tracking(uri)
+    return tr.client.get_run(tr.find_parent(tr.experiment_id(name, create=False))).info.status
+
+
+def _env(**extra: str) -> dict[str, str]:
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""), **extra)
+    env.pop("RAY_ADDRESS", None)
+    env["RAY_USAGE_STATS_ENABLED"] = "0"
+    return env
+
+
+def _sweep_cmd(path: Path, uri: str, *options: str) -> list[str]:
+    return [sys.executable, "-m", "sweep.cli", "run", str(path), "--tracking-uri", uri, *options]
+
+
+def _start_driver(path: Path, uri: str, cwd: Path, *options: str) -> subprocess.Popen:
+    """``sweep run`` in a subprocess, joined to this session's Ray."""
+    import ray
+
+    cmd = _sweep_cmd(path, uri, "--address", ray.get_runtime_context().gcs_address, *options)
+    return subprocess.Popen(cmd, cwd=cwd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _wait_for_finished(proc: subprocess.Popen, uri: str, name: str, n: int, timeout: float = 180) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.stdout.read()
+        if sum(_finished_per_key(uri, name).values()) >= n:
+            return
+        time.sleep(0.3)
+    raise AssertionError("the driver finished no trial in time")
+
+
+def _wait_for_cpus(n: float, timeout: float = 30) -> None:
+    """Wait until Ray has reclaimed the dead driver's actors."""
+    import ray
+
+    deadline = time.monotonic() + timeout
+    while ray.available_resources().get("CPU", 0) < n and time.monotonic() < deadline:
+        time.sleep(0.2)
+
+
+def _read_until(proc: subprocess.Popen, text: str, seen: list[str]) -> None:
+    for line in proc.stdout:
+        seen.append(line)
+        if text in line:
+            return
+    raise AssertionError(f"{text!r} never appeared:\n{''.join(seen)}")
+
+
+def _session_pids(sid: int) -> list[int]:
+    pids = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                if os.getsid(int(entry)) == sid:
+                    pids.append(int(entry))
+            except OSError:  # gone meanwhile
+                pass
+    return pids
+
+
+def _kill_session(sid: int) -> None:
+    """SIGKILL the processes of the session this test started (and nothing else), by PID."""
+    for pid in _session_pids(sid):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+
+
+def _listening_addresses(pids: list[int]) -> set[str]:
+    """The local addresses on which these processes listen for TCP, read from /proc as ss does."""
+    inodes = set()
+    for pid in pids:
+        try:
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                target = os.readlink(f"/proc/{pid}/fd/{fd}")
+                if target.startswith("socket:["):
+                    inodes.add(target[len("socket:[") : -1])
+        except OSError:  # gone meanwhile
+            pass
+    found = set()
+    for table, family in (("/proc/net/tcp", socket.AF_INET), ("/proc/net/tcp6", socket.AF_INET6)):
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] == "0A" and fields[9] in inodes:  # 0A: LISTEN
+                raw = bytes.fromhex(fields[1].split(":")[0])
+                words = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))  # host-order words
+                found.add(socket.inet_ntop(family, words))
+    return found
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]  # free once closed: nothing listens there
+
+
+@pytest.fixture
+def ray_tmp() -> Iterator[Path]:
+    """A short private Ray temp root (RAY_TMPDIR): Ray's socket paths must stay under 108 bytes."""
+    path = Path(tempfile.mkdtemp(prefix="hs-", dir="/tmp"))
+    yield path
+    shutil.rmtree(path, ignore_errors=True)
+
+
+# ----------------------------------------------------------------------- results and resume
+
+
+def test_small_sweep_end_to_end_then_resume_runs_only_missing_failed_and_new_trials(
+    ray_local, tracking_uri, write_sweep, tmp_path
+):
+    path = write_sweep(SMALL.format(name="e2e", trials=1))
+    spec = load_spec(path)
+    stats = _run(spec, tracking_uri)
+    assert stats.exit_code == 0
+    assert (stats.completed + stats.diverged, stats.failed, stats.already_done) == (4, 0, 0)
+
+    tr = Tracking(tracking_uri)
+    exp = tr.experiment_id("e2e", create=False)
+    parent = tr.find_parent(exp)
+    runs = tr.trial_runs(exp)
+    assert len(runs) == 4 and all(r.info.status == "FINISHED" for r in runs)
+    assert tr.client.get_run(parent).info.status == "FINISHED"
+    assert {r.data.tags[TAG_PARENT] for r in runs} == {parent}
+    assert {r.data.tags["sweep.name"] for r in runs} == {"e2e"}
+    assert {r.data.tags["outcome"] for r in runs} <= {"completed", "diverged"}
+    assert all(PARAMS <= set(r.data.params) for r in runs)
+    want = {t.key: str(t.config.hash_seed) for t in spec.trials}
+    assert {r.data.tags[TAG_KEY]: r.data.params["hash_seed"] for r in runs} == want
+    for r in runs:
+        _check_logged_trial(tr, r, tmp_path)
+
+    # Other settings under the same keys are refused, and nothing is run.
+    changed = parse_spec(SMALL.format(name="e2e", trials=1).replace("episodes: 20", "episodes: 30"))
+    with pytest.raises(ConflictError, match="episodes was 20, the file now gives 30"):
+        _run(changed, tracking_uri)
+    assert len(tr.trial_runs(exp)) == 4
+
+    # Resume: one run FAILED, one never run, and trials=2 adds four keys.  Only those six run.
+    keys = [t.key for t in spec.trials]
+    by_key = {r.data.tags[TAG_KEY]: r for r in runs}
+    tr.client.set_terminated(by_key[keys[0]].info.run_id, "FAILED")
+    tr.client.delete_run(by_key[keys[1]].info.run_id)
+    grown = load_spec(write_sweep(SMALL.format(name="e2e", trials=2)))
+    again = _run(grown, tracking_uri)
+    assert again.exit_code == 0
+    assert again.already_done == 2 and again.completed + again.diverged == 6
+    _assert_exactly_once(tracking_uri, grown)
+    after = _trial_runs(tracking_uri, "e2e")
+    assert by_key[keys[2]].info.run_id in {r.info.run_id for r in after}
+    assert len(after) == 9  # the FAILED run stays, as the record of that attempt
+    assert len({r.data.params["seed"] for r in after if r.info.status == "FINISHED"}) == 8
+
+    # A complete sweep run again starts nothing and creates no run.
+    done = _run(grown, tracking_uri)
+    assert done.exit_code == 0 and done.already_done == 8 and done.completed + done.diverged == 0
+    assert len(_trial_runs(tracking_uri, "e2e")) == 9
+
+    # The trials run again give the same numbers as their first attempts: same file, same results.
+    rerun = {r.data.tags[TAG_KEY]: r for r in after if r.info.status == "FINISHED" and r.data.tags[TAG_KEY] in keys[:2]}
+    for key in keys[:2]:
+        assert _numbers(rerun[key]) == _numbers(by_key[key])
+
+
+def _numbers(run) -> tuple:
+    return run.data.metrics.get("final_score"), run.data.metrics["steps"], run.data.params["hash_seed"]
+
+
+def _check_logged_trial(tr: Tracking, r, tmp_path: Path) -> None:
+    n = int(r.data.metrics["episodes_run"])
+    history = tr.client.get_metric_history(r.info.run_id, "episode_return")
+    lengths = tr.client.get_metric_history(r.info.run_id, "episode_length")
+    assert sorted(m.step for m in history) == list(range(n))
+    assert sorted(m.step for m in lengths) == list(range(n))
+    local = tr.client.download_artifacts(r.info.run_id, "curve.csv", str(tmp_path / r.info.run_id))
+    rows = list(csv.DictReader(open(local)))
+    assert len(rows) == n
+    by_step = {m.step: m.value for m in history}
+    assert [float(row["return"]) for row in rows] == [by_step[i] for i in range(n)]
+    if n:
+        returns = [float(row["return"]) for row in rows][-500:]
+        assert r.data.metrics["final_score"] == pytest.approx(sum(returns) / len(returns))
+    cfg = json.loads(open(tr.client.download_artifacts(r.info.run_id, "config.json", str(tmp_path))).read())
+    assert cfg["trial_key"] == r.data.tags[TAG_KEY]
+    assert r.data.metrics["steps_per_second"] > 0
+    if r.data.tags["outcome"] == "completed":
+        assert {"eval_return_mean", "eval_length_mean"} <= set(r.data.metrics)
+
+
+# An environment registered in this (the driver's) process only, as a user's own env registered in
+# their driver script would be: validation finds it, and the trial workers cannot make it, so its
+# trial raises at run time.  Registered at import, before the first sweep file is validated.
+gymnasium.register(
+    id="DriverOnlyMountainCar-v0",
+    entry_point="gymnasium.envs.classic_control.mountain_car:MountainCarEnv",
+    max_episode_steps=200,
+)
+
+
+def test_failed_and_diverged_trials(ray_local, tracking_uri, tmp_path):
+    """A trial that raises gets a FAILED run with its traceback; a diverged one is a FINISHED result."""
+    spec = parse_spec(
+        """
+        name: faults
+        env: {id: MountainCar-v0, max_episode_steps: 1000}
+        hashing: standard
+        m: 50
+        episodes: 10
+        eval_episodes: 2
+        cases:
+          - {alpha: 0.5}
+          - {alpha: 1000.0}
+          - {env: {id: DriverOnlyMountainCar-v0}, alpha: 0.5}
+        """
+    )
+    stats = _run(spec, tracking_uri)
+    assert stats.exit_code == 1
+    assert (stats.completed, stats.diverged, stats.failed) == (1, 1, 1)
+    tr = Tracking(tracking_uri)
+    runs = {r.data.tags[TAG_KEY]: r for r in _trial_runs(tracking_uri, "faults")}
+    failed = runs.pop("env_id=DriverOnlyMountainCar-v0,hashing=standard,m=50,alpha=0.5,trial=0")
+    assert failed.info.status == "FAILED" and failed.data.tags["outcome"] == "failed"
+    assert "unknown gymnasium environment" in failed.data.tags[TAG_ERROR]
+    tb = open(tr.client.download_artifacts(failed.info.run_id, "traceback.txt", str(tmp_path))).read()
+    assert "Traceback" in tb and "ConfigError" in tb
+    assert {k: (r.info.status, r.data.tags["outcome"]) for k, r in runs.items()} == {
+        "env_id=MountainCar-v0,hashing=standard,m=50,alpha=1000.0,trial=0": ("FINISHED", "diverged"),
+        "env_id=MountainCar-v0,hashing=standard,m=50,alpha=0.5,trial=0": ("FINISHED", "completed"),
+    }
+    # Rerunning runs the failed trial again, and only that one.
+    again = _run(spec, tracking_uri)
+    assert (again.already_done, again.failed) == (2, 1)
+    assert len(_trial_runs(tracking_uri, "faults")) == 4
+
+
+def test_a_store_deleted_mid_sweep_fails_loudly(ray_local, tracking_uri, tmp_path):
+    """The database's directory removed after the first result: the writes that follow still
+    succeed on the open connections, so only the end-of-sweep check can tell (exit 1, not 0)."""
+    spec = parse_spec(SMALL.format(name="deleted", trials=1))
+    store = Path(tracking_uri.removeprefix("sqlite:///")).parent
+    removed: list[bool] = []
+
+    def delete_store(driver):
+        if not removed and driver.stats.completed + driver.stats.diverged >= 1:
+            shutil.rmtree(store)
+            removed.append(True)
+
+    out = io.StringIO()
+    stats = Driver(spec, tracking_uri, out=out, summary_out=out, on_tick=delete_store).run()
+    assert removed
+    assert stats.exit_code == 1
+    assert "was deleted or replaced while the sweep ran" in (stats.store_error or "")
+    assert "ERROR:" in out.getvalue() and "resume:" in out.getvalue()
+
+
+# ------------------------------------------------------------------------------------ faults
+
+
+def test_worker_killed_mid_trial_costs_no_trial_and_duplicates_none(ray_local, tracking_uri):
+    spec = parse_spec(LONG.format(name="kill-worker"))
+    killed: list[str] = []
+
+    def kill_one(driver):
+        if killed:
+            return
+        for s in driver.slots:
+            if s.info is not None and s.unit_ref is not None and s.status.get("episodes", 0) > 0:
+                killed.append(s.status["key"])
+                os.kill(s.info["pid"], signal.SIGKILL)
+                return
+
+    stats = _run(spec, tracking_uri, on_tick=kill_one)
+    assert killed, "no trial was seen running"
+    assert stats.exit_code == 0
+    assert (stats.lost_workers, stats.retried) == (1, 1)
+    _assert_exactly_once(tracking_uri, spec)
+    attempts = [r for r in _trial_runs(tracking_uri, spec.name) if r.data.tags[TAG_KEY] == killed[0]]
+    assert sorted(r.info.status for r in attempts) == ["FAILED", "FINISHED"]
+    lost = next(r for r in attempts if r.info.status == "FAILED")
+    assert "attempt lost" in lost.data.tags[TAG_ERROR]
+
+
+def test_a_second_driver_is_refused_sigterm_stops_cleanly_and_a_killed_driver_costs_nothing(
+    ray_local, tracking_uri, write_sweep, tmp_path
+):
+    """One sweep, stopped three ways, so that its trials are run (and paid for) only once:
+
+    1. Two drivers started together on one store: one runs the sweep, the other is told that a
+       driver is running it (exit 2), before it changes anything.
+    2. SIGTERM (``ray job stop``) gives exit 130 with the runs and the parent KILLED, even with a
+       Ctrl-C during the clean-up, and a ``resume:`` line that keeps the options.
+    3. The resumed driver is SIGKILLed (no clean-up at all).  The next run is not refused (the dead
+       driver's pid is gone), marks the runs it left RUNNING as FAILED, and finishes each trial once.
+    """
+    path = write_sweep(LONG.format(name="stops"))
+    spec = load_spec(path)
+    procs = [_start_driver(path, tracking_uri, tmp_path, "--max-concurrent", "2") for _ in range(2)]
+    deadline = time.monotonic() + 180
+    while all(p.poll() is None for p in procs) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    loser = next(p for p in procs if p.poll() is not None)
+    proc = next(p for p in procs if p is not loser)
+    told = loser.stdout.read()
+    assert loser.returncode == 2, told
+    assert f"name: another driver ({socket.gethostname()}:{proc.pid}) is running sweep 'stops'" in told
+
+    _wait_for_finished(proc, tracking_uri, "stops", 1)
+    proc.send_signal(signal.SIGTERM)
+    seen: list[str] = []
+    _read_until(proc, "interrupted: stopping", seen)
+    proc.send_signal(signal.SIGINT)  # impatient: a second stop request during the clean-up
+    out, _ = proc.communicate(timeout=60)
+    out = "".join(seen) + out
+    assert proc.returncode == 130, out
+    assert "still stopping" in out and "interrupted:" in out
+    assert "--max-concurrent 2" in next(line for line in out.splitlines() if line.startswith("resume:"))
+    assert "SIGTERM received" not in out  # Ray's C++ handler did not take the signal
+    runs = _trial_runs(tracking_uri, "stops")
+    assert not [r for r in runs if r.info.status == "RUNNING"]
+    assert all("interrupted" in r.data.tags[TAG_ERROR] for r in runs if r.info.status == "KILLED")
+    assert _parent_status(tracking_uri, "stops") == "KILLED"
+    done_before = sum(_finished_per_key(tracking_uri, "stops").values())
+    assert 1 <= done_before < len(spec.trials)
+
+    _wait_for_cpus(2)
+    proc = _start_driver(path, tracking_uri, tmp_path)
+    _wait_for_finished(proc, tracking_uri, "stops", done_before + 1)
+    proc.kill()
+    proc.communicate(timeout=30)
+    _wait_for_cpus(2)
+    left_running = {r.info.run_id for r in _trial_runs(tracking_uri, "stops") if r.info.status == "RUNNING"}
+
+    stats = _run(spec, tracking_uri)
+    assert stats.exit_code == 0
+    _assert_exactly_once(tracking_uri, spec)
+    assert _parent_status(tracking_uri, "stops") == "FINISHED"
+    stale = {r.info.run_id for r in _trial_runs(tracking_uri, "stops") if r.info.status == "FAILED"}
+    assert left_running <= stale
+
+
+# ------------------------------------------------------------------------- the embedded Ray
+
+
+def _start_head(ray_tmp: Path, env: dict[str, str]) -> int:
+    """``ray start --head`` in a session of its own, with no CPUs: a sweep that joined it could
+    never run a trial.  Returns the session id, by which the test stops it."""
+    cmd = ["ray", "start", "--head", f"--port={_free_port()}", "--num-cpus=0", "--node-ip-address=127.0.0.1",
+           f"--temp-dir={ray_tmp / 'ray'}", "--include-dashboard=false", "--disable-usage-stats"]  # fmt: skip
+    p = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    out, _ = p.communicate(timeout=120)
+    assert p.returncode == 0, out
+    return p.pid
+
+
+def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_sigterm(
+    ray_tmp, tmp_path, _mlflow_template
+):
+    """One test, to start as few Rays as possible (each costs seconds).
+
+    1. Beside a live head that ``ray start`` left on the machine, ``sweep run`` starts a Ray of its
+       own; before, it joined the head.
+    2. With that head gone and its address file left behind, it does not hang; before, it retried
+       the dead address for minutes.
+    3. Its Ray (GCS, raylet, agents, metrics servers, workers) listens on the loopback only.
+    4. SIGTERM to the whole process group (Slurm, ``kill -- -PGID``) gives exit 130 with the runs and
+       the parent closed; before, the driver aborted (134) and left them RUNNING.
+    """
+    assert embedded_ray_options()["address"] == "local"
+    env = _env(RAY_TMPDIR=str(ray_tmp))
+    address_file = ray_tmp / "ray" / "ray_current_cluster"
+    shutil.copy(_mlflow_template, tmp_path / "mlflow.db")
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    head = _start_head(ray_tmp, env)
+    try:
+        logs = Path(os.path.realpath(ray_tmp / "ray" / "session_latest")) / "logs"
+        sweep = tmp_path / "live.yaml"
+        sweep.write_text(TINY.format(name="beside-a-live-head"))
+        p = subprocess.run(_sweep_cmd(sweep, uri), env=env, cwd=tmp_path, capture_output=True, text=True, timeout=240)
+        assert p.returncode == 0, p.stderr
+        assert not [f for f in os.listdir(logs) if f.startswith("python-core-driver")], "the sweep joined the head"
+        address = address_file.read_text()
+    finally:
+        _kill_session(head)
+
+    assert address_file.read_text() == address  # the dead head's address is still there
+    sweep = tmp_path / "group.yaml"
+    sweep.write_text(LONG.format(name="group"))
+    cmd = _sweep_cmd(sweep, uri, "--max-concurrent", "2")
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, start_new_session=True, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)  # fmt: skip
+    try:
+        _wait_for_finished(proc, uri, "group", 1, timeout=240)
+        listening = _listening_addresses(_session_pids(proc.pid))
+        os.killpg(proc.pid, signal.SIGTERM)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        _kill_session(proc.pid)  # whatever the driver's Ray left behind
+    assert listening and listening <= {"127.0.0.1", "::ffff:127.0.0.1", "::1"}, listening
+    assert proc.returncode == 130, out
+    assert not [r for r in _trial_runs(uri, "group") if r.info.status == "RUNNING"]
+    assert _parent_status(uri, "group") == "KILLED"
+
+
+# ------------------------------------------------------------------------ preflight checks
+
+
+def test_unreachable_address_fails_fast_and_writes_nothing(tmp_path):
+    """A HOST:PORT nobody listens on: exit 1 naming it, instead of Ray's minutes of retries; no store."""
+    port = _free_port()
+    sweep_file = tmp_path / "small.yaml"
+    sweep_file.write_text(TINY.format(name="unreachable"))
+    db = tmp_path / "store.db"
+    cmd = _sweep_cmd(sweep_file, f"sqlite:///{db}", "--address", f"127.0.0.1:{port}")
+    p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=120, env=_env())
+    assert p.returncode == 1
+    assert f"nothing answers at 127.0.0.1:{port}" in p.stderr and "Traceback" not in p.stderr
+    assert not db.exists()
+
+
+def test_unreachable_tracking_server_fails_with_one_line_before_ray_starts(tmp_path):
+    port = _free_port()
+    sweep_file = tmp_path / "small.yaml"
+    sweep_file.write_text(TINY.format(name="no-server"))
+    cmd = _sweep_cmd(sweep_file, f"http://127.0.0.1:{port}")
+    p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=120, env=_env())
+    assert p.returncode == 1
+    assert p.stderr.strip().splitlines() == [
+        f"sweep run: --tracking-uri: the tracking server at http://127.0.0.1:{port} does not answer: "
+        "connection refused: nothing listens there"
+    ]
+
+
+class _Health(http.server.BaseHTTPRequestHandler):
+    """/health of a server that, like ``mlflow server`` starting, holds its first requests unanswered."""
+
+    def do_GET(self):  # noqa: N802 - the http.server API
+        server = self.server
+        server.requests += 1
+        if server.requests <= server.hold:
+            self.rfile.read()  # no answer, until the client gives up and closes
+            return
+        self.send_response(200)
+        self.end_headers()
+        self.wfile.write(b"OK")
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.fixture
+def health_server() -> Iterator[http.server.ThreadingHTTPServer]:
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Health)
+    server.requests, server.hold = 0, 0
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield server
+    server.shutdown()
+    server.server_close()
+
+
+def test_a_tracking_server_still_starting_is_waited_for_with_a_message(health_server):
+    health_server.hold = 2
+    said: list[str] = []
+    uri = f"http://127.0.0.1:{health_server.server_address[1]}"
+    wait_for_tracking_server(uri, said.append, probe=0.5)
+    assert health_server.requests == 3
+    assert len(said) == 1 and said[0].startswith(f"waiting for the tracking server at {uri}")
+
+
+def test_https_to_an_http_server_and_a_server_that_never_answers_fail(health_server):
+    port = health_server.server_address[1]
+    with pytest.raises(TrackingUnreachable, match="TLS failed"):
+        wait_for_tracking_server(f"https://127.0.0.1:{port}", print)
+    health_server.hold = 10**6
+    with pytest.raises(TrackingUnreachable, match="no answer within"):
+        wait_for_tracking_server(f"http://127.0.0.1:{port}", lambda line: None, wait=1.0, probe=0.3)
+
+
+@pytest.mark.slow
+def test_a_sweep_started_with_its_mlflow_server_waits_for_it_and_logs_no_run_urls(ray_tmp, tmp_path):
+    """A real ``mlflow server`` started at the same moment as the sweep, as on a fresh cluster head
+    (it answers 25-45 s after it starts).  The sweep waits, then logs every trial to it, and the job
+    log holds none of MLflow's per-run "View run" lines."""
+    port = _free_port()
+    server_cmd = ["mlflow", "server", "--host", "127.0.0.1", "--port", str(port), "--workers", "1",
+                  "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
+                  "--artifacts-destination", str(tmp_path / "artifacts")]  # fmt: skip
+    server = subprocess.Popen(server_cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        sweep = tmp_path / "served.yaml"
+        sweep.write_text(SMALL.format(name="served", trials=1))
+        uri = f"http://127.0.0.1:{port}"
+        env = _env(RAY_TMPDIR=str(ray_tmp))
+        p = subprocess.run(_sweep_cmd(sweep, uri), env=env, cwd=tmp_path, capture_output=True, text=True, timeout=400)
+        assert p.returncode == 0, p.stderr
+        assert "View run" not in p.stdout + p.stderr and "View experiment" not in p.stdout + p.stderr
+        assert sum(_finished_per_key(uri, "served").values()) == 4
+    finally:
+        _kill_session(server.pid)
+
+
+# ------------------------------------------------------------------------------ the cluster
+
+
+@pytest.mark.slow
+def test_multi_node_cluster_with_token_auth_survives_losing_a_node(tracking_uri, tmp_path):
+    """A head with no CPUs and two 1-CPU nodes, token authentication on (Ray's test clusters enable
+    it); the node running a trial is removed part-way.  A client without the token is refused."""
+    import ray
+    from ray.cluster_utils import Cluster
+
+    if ray.is_initialized():
+        ray.shutdown()
+    cluster = Cluster(
+        initialize_head=True,
+        head_node_args={
+            "num_cpus": 0,
+            "include_dashboard": False,
+            "_system_config": {"health_check_period_ms": 500, "health_check_failure_threshold": 3},
+        },
+    )
+    nodes = [cluster.add_node(num_cpus=1) for _ in range(2)]
+    try:
+        ray.init(address=cluster.address, logging_level="WARNING", log_to_driver=False)
+        cluster.wait_for_nodes()
+        _assert_a_client_without_the_token_is_refused(cluster.address, tmp_path)
+        spec = parse_spec(LONG.format(name="multi-node").replace("m: [50, 200]", "m: [50, 200, 400]"))
+        removed: list[str] = []
+
+        def remove_busy_node(driver):
+            if removed:
+                return
+            for s in driver.slots:
+                if s.info is not None and s.unit_ref is not None and s.status.get("episodes", 0) > 0:
+                    node = next(n for n in nodes if n.node_id == s.info["node"])
+                    removed.append(s.status["key"])
+                    cluster.remove_node(node, allow_graceful=False)
+                    return
+
+        stats = _run(spec, tracking_uri, on_tick=remove_busy_node)
+        assert removed
+        assert stats.exit_code == 0
+        assert stats.lost_workers >= 1
+        _assert_exactly_once(tracking_uri, spec)
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+
+
+def _assert_a_client_without_the_token_is_refused(address: str, tmp_path: Path) -> None:
+    home = tmp_path / "clean-home"  # no ~/.ray/auth_token, as on a laptop that did not run `ray up`
+    home.mkdir()
+    env = _env(HOME=str(home), RAY_AUTH_MODE="token")
+    env.pop("RAY_AUTH_TOKEN", None)
+    env.pop("RAY_AUTH_TOKEN_PATH", None)
+    code = f"import ray; ray.init(address={address!r}); print('joined')"
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode != 0 and "joined" not in p.stdout
+    assert "token" in (p.stdout + p.stderr).lower()
+
+
+def test_cluster_yaml_is_a_valid_ray_cluster_config_with_placeholders_and_no_secrets():
+    import importlib.resources
+
+    import jsonschema
+    import yaml
+
+    text = (REPO / "cluster.yaml").read_text()
+    config = yaml.safe_load(text)
+    # The schema `ray up` validates a config against, shipped as a data file of the ray package.
+    schema = json.loads((importlib.resources.files("ray.autoscaler") / "ray-schema.json").read_text())
+    jsonschema.validate(config, schema)
+    assert config["provider"]["type"] == "local"
+    assert config["provider"]["head_ip"] == "HEAD_IP"
+    assert all(ip.startswith("WORKER_IP") for ip in config["provider"]["worker_ips"])
+    assert config["auth_mode"] == "token"  # `ray up` ships this machine's ~/.ray/auth_token to the nodes
+    assert any("pip install" in c and "hashsarsa" in c for c in config["setup_commands"])
+    head = " ".join(config["head_start_ray_commands"])
+    assert "ray start --head" in head and "mlflow server" in head and "0.0.0.0" not in head
+    assert "--dashboard-host=HEAD_IP" in head and "--host HEAD_IP" in head
+    assert "RAY_JOB_STOP_WAIT_TIME_S=" in head  # time for the driver's clean-up after `ray job stop`
+    body = "\n".join(line.split("#")[0] for line in text.splitlines())
+    assert not any(word in body.lower() for word in ("password", "secret", "ssh_private_key"))
+    assert "RAY_AUTH_TOKEN" not in body  # the token itself never goes in the file
