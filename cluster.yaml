@@ -14,7 +14,7 @@
 #     ssh HEAD_IP ~/venv/bin/ray get-auth-token > ~/.ray/auth_token && chmod 600 ~/.ray/auth_token
 # (or point RAY_AUTH_TOKEN_PATH at a copy).  The dashboard in a browser asks for the same token.
 #
-# mlflow server takes up to a minute before it answers (its port opens first); `sweep run` waits
+# mlflow server takes up to a minute before it answers; `sweep run` waits
 # for it with a message.  After `ray job stop`, Ray sends SIGTERM and waits RAY_JOB_STOP_WAIT_TIME_S
 # (3 s by default, 30 s here) before SIGKILL: the driver needs that time to mark its runs KILLED.
 #

@@ -70,6 +70,7 @@ __all__ = [
     "UNIT_SECONDS",
     "check_ray_address",
     "wait_for_tracking_server",
+    "SERVER_WAIT_SECONDS",
     "embedded_ray_options",
     "install_sigterm_handler",
 ]
@@ -89,9 +90,12 @@ HEARTBEAT_SECONDS = 10.0
 HEARTBEAT_STALE_SECONDS = 4 * HEARTBEAT_SECONDS
 
 SERVER_WAIT_SECONDS = 120.0
-"""How long ``sweep run`` waits for a tracking server that accepts connections but does not answer
-yet: ``mlflow server`` binds its port long before its workers answer (measured: 27-45 s)."""
-_REFUSED_SECONDS = 5.0  # a port that refuses this long has no server behind it (it binds in ~3 s)
+"""How long ``sweep run`` waits for a tracking server that does not answer yet (``--tracking-wait``):
+``mlflow server`` binds its port long before its workers answer (measured: 27-45 s)."""
+REFUSED_SHARE = 0.25
+"""The share of that wait a port that refuses connections gets (30 s of the default 120): a fresh
+``mlflow server`` opens its port only after importing and creating its database (up to ~20 s on a
+loaded 2-core machine; ~45 s with ``--workers 1``, which binds after loading the app)."""
 _PROBE_SECONDS = 5.0
 
 
@@ -148,7 +152,7 @@ def _probe(url: str, timeout: float) -> tuple[str, str]:
     if isinstance(reason, ssl.SSLError):
         return "down", f"TLS failed ({getattr(reason, 'reason', None) or reason}); is it an http:// server?"
     if isinstance(reason, TimeoutError | ConnectionResetError | ConnectionAbortedError):
-        return "starting", f"no answer within {timeout:.0f} s"
+        return "starting", f"no answer within {timeout:g} s"
     if isinstance(reason, socket.gaierror):
         return "down", f"unknown host ({reason.strerror})"
     return "down", str(reason)
@@ -159,25 +163,27 @@ def wait_for_tracking_server(
 ) -> None:
     """Return once an ``http(s)://`` tracking server answers; other URIs return at once.
 
-    A server that accepts connections but does not answer yet is still starting: wait up to ``wait``
-    seconds, saying so.  A port that refuses connections for a few seconds, a TLS error or an unknown
-    host raise ``TrackingUnreachable`` within seconds instead of MLflow's minutes of retries.
+    A server that is starting is waited for, saying so: up to ``wait`` seconds while it accepts
+    connections without answering, up to ``REFUSED_SHARE * wait`` while its port refuses them.
+    A TLS error or an unknown host raise ``TrackingUnreachable`` at once, and the waits end in it:
+    one line, instead of MLflow's minutes of retries and chained tracebacks.
     """
     if not uri.startswith(("http://", "https://")):
         return
     url = uri.rstrip("/") + "/health"
     t0 = time.monotonic()
-    told = -1.0
+    told: dict[str, float] = {}
     while True:
         state, why = _probe(url, probe)
         waited = time.monotonic() - t0
+        limit = REFUSED_SHARE * wait if state == "refused" else wait
         if state == "up":
             return
-        if state == "down" or (state == "refused" and waited >= _REFUSED_SECONDS) or waited >= wait:
+        if state == "down" or waited >= limit:
             raise TrackingUnreachable(f"the tracking server at {uri} does not answer: {why}")
-        if state == "starting" and (told < 0 or waited - told >= 15):
-            told = waited
-            say(f"waiting for the tracking server at {uri} ({why}; mlflow server needs up to a minute to start)")
+        if waited - told.get(state, -1e9) >= 15:
+            told[state] = waited
+            say(f"waiting up to {limit:.0f} s for the tracking server at {uri} ({why}); it may be starting")
         time.sleep(0.5 if state == "refused" else 1.0)
 
 
@@ -409,6 +415,7 @@ class Driver:
     :param max_concurrent: most trial actors at once (default: the cluster's CPUs).
     :param out: where the progress bar goes (stderr); the summary goes to ``summary_out``.
     :param on_tick: called with the driver on every scheduling step (tests use it to kill things).
+    :param tracking_wait: how long to wait for a tracking server that is starting (seconds).
 
     The constructor checks the Ray address and waits for a tracking server before anything is
     written, so that an unreachable one fails in seconds with one line.
@@ -423,6 +430,7 @@ class Driver:
         out: IO[str] | None = None,
         summary_out: IO[str] | None = None,
         on_tick: Callable[[Driver], None] | None = None,
+        tracking_wait: float = SERVER_WAIT_SECONDS,
     ) -> None:
         if max_concurrent is not None and max_concurrent < 1:
             raise ValueError("max_concurrent must be >= 1")
@@ -433,12 +441,13 @@ class Driver:
         self.out = out if out is not None else sys.stderr
         self.summary_out = summary_out if summary_out is not None else sys.stdout
         self.on_tick = on_tick
+        self.tracking_wait = tracking_wait
         self.console = Console(self.out)
         self._ray_address = address or os.environ.get("RAY_ADDRESS") or None
         if not ray.is_initialized():
             # Before the store is touched: a bad address leaves no runs behind.
             check_ray_address(self._ray_address)
-        wait_for_tracking_server(tracking_uri, self._print)
+        wait_for_tracking_server(tracking_uri, self._print, wait=tracking_wait)
         os.environ.setdefault(_QUIET_URLS, "true")  # before ray.init: the embedded Ray's workers inherit it
         self.tracking = Tracking(tracking_uri)
         self.slots: list[_Slot] = []
@@ -902,6 +911,8 @@ class Driver:
         cmd += ["--tracking-uri", self.uri]
         if self.max_concurrent is not None:
             cmd += ["--max-concurrent", str(self.max_concurrent)]
+        if self.tracking_wait != SERVER_WAIT_SECONDS:
+            cmd += ["--tracking-wait", f"{self.tracking_wait:g}"]
         return shlex.join(cmd)
 
     def _summary(self) -> None:

@@ -34,21 +34,31 @@ def _positive(text: str) -> int:
     return n
 
 
+def _seconds(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not x >= 0:  # also refuses nan
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return x
+
+
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "run",
         help="run a sweep file on Ray, recording every trial in MLflow (resumable)",
         description=(
-            "Run every trial of a sweep file on Ray (an embedded local Ray unless --address or "
-            "RAY_ADDRESS is given) and record each as an MLflow run.  Running the same file again "
-            "runs only the trials that have no FINISHED run."
+            "Run every trial of a sweep file on Ray (a fresh private local Ray, on 127.0.0.1 only, "
+            "unless --address or RAY_ADDRESS is given) and record each as an MLflow run.  Running the "
+            "same file again runs only the trials that have no FINISHED run."
         ),
     )
     p.add_argument("file", help="the sweep file (YAML); see docs/sweep.md")
     p.add_argument(
         "--address",
         default=None,
-        help="Ray cluster to join: 'auto', HOST:PORT (default: RAY_ADDRESS, else start a local Ray)",
+        help="Ray cluster to join: 'auto', HOST:PORT (default: RAY_ADDRESS, else start a private local Ray)",
     )
     p.add_argument(
         "--tracking-uri",
@@ -57,6 +67,14 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument(
         "--max-concurrent", type=_positive, default=None, help="most trials at once (default: the cluster's CPUs)"
+    )
+    p.add_argument(
+        "--tracking-wait",
+        type=_seconds,
+        default=None,
+        metavar="SECONDS",
+        help="how long to wait for a tracking server that is still starting (default: 120; a port where "
+        "nothing listens gets a quarter of it)",
     )
     p.add_argument("--dry-run", action="store_true", help="validate the file and list its trials; start nothing")
     p.set_defaults(func=main)
@@ -77,7 +95,8 @@ def main(args: argparse.Namespace) -> int:
     uri = tracking_uri_or_fail(args.tracking_uri)
     install_sigterm_handler()  # the driver puts it back after ray.init, which replaces it
     try:
-        stats = Driver(spec, uri, address=args.address, max_concurrent=args.max_concurrent).run()
+        wait = {} if args.tracking_wait is None else {"tracking_wait": args.tracking_wait}
+        stats = Driver(spec, uri, address=args.address, max_concurrent=args.max_concurrent, **wait).run()
     except ConflictError as err:  # also BusyError: another driver is running this sweep
         print(f"sweep run: {args.file}: name: {err}", file=sys.stderr)
         return 2

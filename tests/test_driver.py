@@ -537,10 +537,11 @@ def test_unreachable_address_fails_fast_and_writes_nothing(tmp_path):
 
 
 def test_unreachable_tracking_server_fails_with_one_line_before_ray_starts(tmp_path):
+    """(By default a port where nothing listens is given 30 s, in case a server is starting there.)"""
     port = _free_port()
     sweep_file = tmp_path / "small.yaml"
     sweep_file.write_text(TINY.format(name="no-server"))
-    cmd = _sweep_cmd(sweep_file, f"http://127.0.0.1:{port}")
+    cmd = _sweep_cmd(sweep_file, f"http://127.0.0.1:{port}", "--tracking-wait", "0")
     p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=120, env=_env())
     assert p.returncode == 1
     assert p.stderr.strip().splitlines() == [
@@ -583,7 +584,17 @@ def test_a_tracking_server_still_starting_is_waited_for_with_a_message(health_se
     uri = f"http://127.0.0.1:{health_server.server_address[1]}"
     wait_for_tracking_server(uri, said.append, probe=0.5)
     assert health_server.requests == 3
-    assert len(said) == 1 and said[0].startswith(f"waiting for the tracking server at {uri}")
+    want = f"waiting up to 120 s for the tracking server at {uri} (no answer within 0.5 s); it may be starting"
+    assert said == [want]
+
+
+def test_a_port_where_nothing_listens_is_given_a_while_then_fails():
+    said: list[str] = []
+    uri = f"http://127.0.0.1:{_free_port()}"
+    with pytest.raises(TrackingUnreachable, match="connection refused: nothing listens there"):
+        wait_for_tracking_server(uri, said.append, wait=4.0)  # a quarter of it: 1 s
+    assert said == [f"waiting up to 1 s for the tracking server at {uri} (connection refused: nothing listens "
+                    "there); it may be starting"]  # fmt: skip
 
 
 def test_https_to_an_http_server_and_a_server_that_never_answers_fail(health_server):
@@ -601,7 +612,7 @@ def test_a_sweep_started_with_its_mlflow_server_waits_for_it_and_logs_no_run_url
     (it answers 25-45 s after it starts).  The sweep waits, then logs every trial to it, and the job
     log holds none of MLflow's per-run "View run" lines."""
     port = _free_port()
-    server_cmd = ["mlflow", "server", "--host", "127.0.0.1", "--port", str(port), "--workers", "1",
+    server_cmd = ["mlflow", "server", "--host", "127.0.0.1", "--port", str(port), "--workers", "2",
                   "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
                   "--artifacts-destination", str(tmp_path / "artifacts")]  # fmt: skip
     server = subprocess.Popen(server_cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -610,8 +621,12 @@ def test_a_sweep_started_with_its_mlflow_server_waits_for_it_and_logs_no_run_url
         sweep.write_text(SMALL.format(name="served", trials=1))
         uri = f"http://127.0.0.1:{port}"
         env = _env(RAY_TMPDIR=str(ray_tmp))
-        p = subprocess.run(_sweep_cmd(sweep, uri), env=env, cwd=tmp_path, capture_output=True, text=True, timeout=400)
+        # 300 s, of which a quarter while the port is still closed: under load, mlflow server takes
+        # longer than the default 30 s to import and set up its database before it opens the port.
+        cmd = _sweep_cmd(sweep, uri, "--tracking-wait", "300")
+        p = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
         assert p.returncode == 0, p.stderr
+        assert "waiting up to" in p.stderr
         assert "View run" not in p.stdout + p.stderr and "View experiment" not in p.stdout + p.stderr
         assert sum(_finished_per_key(uri, "served").values()) == 4
     finally:
