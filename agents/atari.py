@@ -1,16 +1,10 @@
-"""Atari 2600 trials: the ALE with the paper-era protocol, colour-pattern features, hashed SARSA (Sec. 4.2.2).
+"""The Atari learner (Sec. 4.2.2): hashed SARSA(lambda) over colour-pattern features, one compiled call a step.
 
-Protocols (``TrialConfig.protocol``):
-
-* ``paper`` (default): frame skip 5, no sticky actions, the full 18-action set, episodes capped at
-  18,000 frames, as in the paper and its Atari reference [2];
-* ``machado2018``: the same with sticky actions (repeat probability 0.25), as Machado et al. (2018)
-  recommend.
-
-Each agent step: one ``ale.act`` (5 frames), the screen, the avatar (``agents.avatar.AvatarLocator``,
-contingency by sparse emulator probes), then one compiled call that updates the per-tile feature
-cache (``features.atari.update_tiles``), hashes the active features, computes Q for all 18 actions,
-picks an epsilon-greedy action and applies the SARSA update of ``agents.sarsa.learn``.
+The environment side (the ALE and its protocols, the avatar) is in ``envs.ale`` and ``envs.avatar``,
+the trial protocol in ``trials.atari``.  Each agent step is one compiled call (``atari_step``) that
+updates the per-tile feature cache (``features.atari.update_tiles``), hashes the active features,
+computes Q for all 18 actions, picks an epsilon-greedy action and applies the TD step that every
+agent shares (``agents.sarsa.sarsa_step``).
 
 Hashing is cached per tile: a tile's absolute features are rehashed only when its pixels change,
 and its relative features only when its pixels change or the avatar moves to another tile.
@@ -39,9 +33,6 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from agents.avatar import AvatarLocator
-from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
-from agents.episodes import play_episodes, train_then_evaluate
 from agents.sarsa import (
     AgentState,
     clear_traces,
@@ -54,61 +45,7 @@ from agents.sarsa import (
 from features import atari as fa
 from features.hashing import Hasher, bucket, sign
 
-__all__ = ["PROTOCOLS", "is_atari", "rom_name", "check_atari", "make_ale", "ale_for_rom", "AtariAgent",
-           "run_atari_trial"]
-
-PROTOCOLS = {
-    "paper": dict(frame_skip=5, repeat_action_probability=0.0, max_episode_frames=18_000),
-    "machado2018": dict(frame_skip=5, repeat_action_probability=0.25, max_episode_frames=18_000),
-}
-
-
-def is_atari(env_id: str) -> bool:
-    return env_id.startswith("ALE/")
-
-
-def rom_name(env_id: str) -> str:
-    """The ROM of a gymnasium ``ALE/<Game>-v5`` id, e.g. ``ALE/SpaceInvaders-v5`` -> ``space_invaders``."""
-    import ale_py
-    import gymnasium as gym
-
-    gym.register_envs(ale_py)
-    if env_id not in gym.envs.registry:
-        raise ConfigError("env_id", f"unknown Atari environment {env_id!r} (expected e.g. ALE/Pong-v5)")
-    return gym.spec(env_id).kwargs["game"]
-
-
-def check_atari(config: TrialConfig) -> None:
-    """Raise ConfigError if an Atari trial cannot run: unknown game, ``none`` hashing, bad protocol."""
-    rom_name(config.env_id)
-    if config.hashing == "none":
-        raise ConfigError("hashing", "'none' needs the full vector: 569,856,000 weights per action; "
-                                     "use standard, tug_of_war or dependent_sign")
-    if config.protocol not in PROTOCOLS:
-        raise ConfigError("protocol", f"must be one of {', '.join(PROTOCOLS)}; got {config.protocol!r}")
-
-
-def make_ale(env_id: str, protocol: str, seed: int):
-    """An ``ale_py.ALEInterface`` with the ROM of ``env_id`` loaded under ``protocol``."""
-    return ale_for_rom(rom_name(env_id), protocol, seed)
-
-
-def ale_for_rom(rom: str, protocol: str = "paper", seed: int = 0):
-    """An ``ale_py.ALEInterface`` with ROM ``rom`` (e.g. ``breakout``) loaded under ``protocol``."""
-    from ale_py import ALEInterface, LoggerMode, roms
-
-    if protocol not in PROTOCOLS:
-        raise ConfigError("protocol", f"must be one of {', '.join(PROTOCOLS)}; got {protocol!r}")
-    settings = PROTOCOLS[protocol]
-    ALEInterface.setLoggerMode(LoggerMode.Error)
-    ale = ALEInterface()
-    ale.setInt("random_seed", int(seed % (2**31 - 1)))
-    ale.setInt("frame_skip", settings["frame_skip"])
-    ale.setFloat("repeat_action_probability", settings["repeat_action_probability"])
-    ale.setInt("max_num_frames_per_episode", settings["max_episode_frames"])
-    ale.loadROM(roms.get_rom_path(rom))
-    return ale
-
+__all__ = ["AtariAgent", "AtariBuffers", "TileHashes", "atari_step", "hashed_state"]
 
 @nb.njit(cache=True, inline="always")
 def _accumulate(b, s, pos, out_b, out_w, n):
@@ -308,71 +245,3 @@ class AtariAgent:
 
     def end_episode(self, reward: float) -> None:
         end_episode(self.state, float(reward))
-
-
-class _AtariEpisodes:
-    """The ALE as an ``agents.episodes.EpisodeEnv``: screens and located avatars for ``AtariAgent``.
-
-    ``start()`` begins a phase (training, then evaluation): the locator's step counter restarts at 0,
-    so that its sparse probes fall on the same steps in every run of the same config.
-    """
-
-    def __init__(self, ale, actions, locator: AvatarLocator, sticky: bool, env_id: str) -> None:
-        self.ale, self.actions, self.locator, self.sticky = ale, actions, locator, sticky
-        rows, cols = ale.getScreenDims()[0], ale.getScreenDims()[1]
-        if cols != fa.SCREEN_COLS or rows < fa.SCREEN_ROWS:
-            raise RuntimeError(f"{env_id}: a {rows} x {cols} screen; the features need 210 x 160")
-        # Some ROMs are taller than 210 rows; the features see the top 210 (agents.avatar.play_screen).
-        self.full = np.zeros((rows, cols), dtype=np.uint8)
-        self.screen = self.full[: fa.SCREEN_ROWS]
-        self.k = 0
-        self.last = None
-
-    def start(self) -> _AtariEpisodes:
-        self.k = 0
-        return self
-
-    def reset(self) -> tuple:
-        self.ale.reset_game()
-        self.locator.reset()
-        self.ale.getScreen(self.full)
-        return self.screen, self.locator.locate(self.k, screen=self.screen)
-
-    def act(self, action: int) -> tuple[float, bool, bool]:
-        self.last = self.actions[action]
-        reward = float(self.ale.act(self.last))
-        self.k += 1
-        return reward, self.ale.game_over(with_truncation=False), self.ale.game_truncated()
-
-    def observe(self) -> tuple:
-        self.ale.getScreen(self.full)
-        last_action = self.last if self.sticky else None
-        return self.screen, self.locator.locate(self.k, screen=self.screen, last_action=last_action)
-
-
-def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
-    """Train on one Atari game for ``episodes`` or until ``max_frames``, then evaluate ``eval_episodes``.
-
-    Frames count emulator frames of the agent's own steps (5 per step); avatar probes are extra and
-    are not counted.  An episode cut by ``max_frames`` is not recorded.
-    """
-    check_atari(config)
-    settings = PROTOCOLS[config.protocol]
-    ale = make_ale(config.env_id, config.protocol, derive_seed(config.seed, "env"))
-    actions = ale.getLegalActionSet()
-    hasher = Hasher(config.hashing, config.m, config.resolved_hash_seed)
-    agent = AtariAgent(len(actions), hasher, seed=derive_seed(config.seed, "agent"), layout=config.layout,
-                       alpha=config.alpha, gamma=config.gamma, lambda_=config.lambda_, epsilon=config.epsilon,
-                       replacing=config.traces == "replacing", trace_threshold=config.trace_threshold)
-    locator = AvatarLocator(ale, actions)
-    sticky = settings["repeat_action_probability"] > 0
-    frame_skip = settings["frame_skip"]
-    game = _AtariEpisodes(ale, actions, locator, sticky, config.env_id)
-    # A frame budget is a step budget: (steps * frame_skip >= max_frames) <=> steps >= ceil(max_frames / frame_skip).
-    budget = -1 if config.max_frames is None else -(-config.max_frames // frame_skip)
-    result = train_then_evaluate(
-        lambda episodes, steps, report: play_episodes(game.start(), agent, episodes, steps, report),
-        agent, config, budget, progress, path="atari", n_features=fa.FEATURE_SPACE_SIZE,
-    )
-    result.extra = {"frames": result.steps * frame_skip, "probe_frames": locator.probe_frames}
-    return result

@@ -1,7 +1,7 @@
 """Linear SARSA(lambda) over hashed sparse binary features: eq. (2), and eq. (5) for tug-of-war.
 
 The update lives here once, as small numba kernels that the compiled episode loops
-(``agents.loops``), the Python-facing ``SarsaAgent``, the Atari agent and the Fig. 1 replay all
+(``trials.loops``), the Python-facing ``SarsaAgent``, the Atari agent and the Fig. 1 replay all
 call, so every path runs the same arithmetic.
 
 For a transition (s, a, r, s', a') with hashed features phi~ (eq. 3 or 4):
@@ -166,31 +166,32 @@ def rand_below(rng, n):
 
 
 @nb.njit(cache=True, inline="always")
-def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
-    """Hashed features of every action for the k active state-feature ids: fills idx/sgn[a * k + j].
+def hash_tabulated(s, tab_b, tab_s, ids, k, idx, sgn):
+    """``hash_into`` for a tabulated feature space: h and xi are read from ``tab_b``/``tab_s``.
 
-    Eq. (3)/(4): component i of phi~(s, a) is the sum of sgn[a * k + j] over j with idx[a * k + j] = i.
-    The arrays are flat, and every consumer takes an offset (a * k), because a row view ``idx[a]`` is a
-    new array whose reference count numba maintains at every step.
-    Non-empty tables ``tab_b``/``tab_s`` hold h and xi of every key of a small feature space,
-    computed once per trial (``tabulate``), and replace the arithmetic.
+    Its own kernel, because the arithmetic hash's code beside it slows this loop by a third (measured).
     """
     n_actions = s.n_actions
-    # One loop per case, so that no test is left inside the loops (this runs every step).
-    if tab_b.shape[0] > 0 and not s.shared:
+    if not s.shared:
         for j in range(k):
             row = tab_b[ids[j]] * n_actions
             x = tab_s[ids[j]]
             for a in range(n_actions):
                 idx[a * k + j] = row + a
                 sgn[a * k + j] = x
-    elif tab_b.shape[0] > 0:
+    else:
         for a in range(n_actions):
             for j in range(k):
                 key = ids[j] * n_actions + a
                 idx[a * k + j] = tab_b[key]
                 sgn[a * k + j] = tab_s[key]
-    elif not s.shared:
+
+
+@nb.njit(cache=True)
+def hash_computed(s, params, ids, k, idx, sgn):
+    """``hash_into`` with h and xi computed (a feature space too large to tabulate)."""
+    n_actions = s.n_actions
+    if not s.shared:
         for j in range(k):
             row = bucket(s.method, params, s.m, ids[j]) * n_actions
             x = sign(s.method, params, ids[j])
@@ -203,6 +204,21 @@ def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
                 key = ids[j] * n_actions + a
                 idx[a * k + j] = bucket(s.method, params, s.m, key)
                 sgn[a * k + j] = sign(s.method, params, key)
+
+
+@nb.njit(cache=True, inline="always")
+def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
+    """Hashed features of every action for the k active state-feature ids: fills idx/sgn[a * k + j].
+
+    Eq. (3)/(4): component i of phi~(s, a) is the sum of sgn[a * k + j] over j with idx[a * k + j] = i.
+    The arrays are flat, and every consumer takes an offset (a * k), because a row view ``idx[a]`` is a
+    new array whose reference count numba maintains at every step.  Non-empty tables ``tab_b``/``tab_s``
+    hold h and xi of every key of a small feature space, computed once per trial (``tabulate``).
+    """
+    if tab_b.shape[0] > 0:
+        hash_tabulated(s, tab_b, tab_s, ids, k, idx, sgn)
+    else:
+        hash_computed(s, params, ids, k, idx, sgn)  # a plain call: its code stays out of the hot loop
 
 
 @nb.njit(cache=True, inline="always")
@@ -246,6 +262,17 @@ def greedy(b, tr, tg, v, s, idx, sgn, k, rng, q):
     return epsilon_greedy(q, s.n_actions, s.epsilon, rng)
 
 
+@nb.njit(cache=True, inline="always")
+def _drop(lv, sl, p, n):
+    """Remove entry p of the n live buckets (swap-remove keeps the list dense); returns n - 1."""
+    n -= 1
+    sl[lv[p]] = -1
+    if p < n:
+        lv[p] = lv[n]
+        sl[lv[p]] = p
+    return n
+
+
 @nb.njit(cache=True)
 def _move_origin(b, tr, tg, lv, sl, v):
     """Materialise every live bucket and restart the clock; each trace carries over as c * e_i(t - 1)."""
@@ -260,11 +287,7 @@ def _move_origin(b, tr, tg, lv, sl, v):
         carried = tr[i] * unscale
         tr[i] = carried
         if carried == 0.0:  # underflowed (or cancelled) to exactly zero: no longer a trace
-            n -= 1
-            sl[i] = -1
-            if p < n:
-                lv[p] = lv[n]
-                sl[lv[p]] = p
+            n = _drop(lv, sl, p, n)
         else:
             p += 1
     v.n_live = n
@@ -331,13 +354,8 @@ def _update_threshold(b, tr, lv, sl, v, s, idx, sgn, off, n, step_size):
         i = lv[p]
         x = tr[i] * decay
         if abs(x) < threshold:
-            # swap-remove keeps the live list dense
             tr[i] = 0.0
-            sl[i] = -1
-            live -= 1
-            if p < live:
-                lv[p] = lv[live]
-                sl[lv[p]] = p
+            live = _drop(lv, sl, p, live)
         else:
             tr[i] = x
             b[i] += step_size * x

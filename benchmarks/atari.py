@@ -26,8 +26,9 @@ import time
 
 import numpy as np
 
-from agents.atari import AtariAgent, hashed_state, make_ale
-from agents.avatar import AvatarLocator
+from agents.atari import AtariAgent, hashed_state
+from envs.ale import make_ale
+from envs.avatar import AvatarLocator
 from features import atari as fa
 from features.hashing import Hasher
 

@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from agents.avatar import AvatarLocator, colour_median
+from envs.avatar import AvatarLocator, colour_median
 from features import atari
 
 DEFAULT_GAMES = (
@@ -56,7 +56,7 @@ SPRITES = {
 
 
 def make_ale(game: str, seed: int):
-    from agents.atari import ale_for_rom
+    from envs.ale import ale_for_rom
 
     return ale_for_rom(game, "paper", seed)
 

@@ -3,7 +3,7 @@
 Run ``python -m benchmarks.avatar_gallery [--games alien,gopher] [--steps 400] [--out FILE.png]``.
 
 For each game a uniformly random policy plays ``--steps`` agent steps under the paper-era protocol
-while an ``agents.avatar.AvatarLocator`` runs.  Three frames where the avatar was located, spread
+while an ``envs.avatar.AvatarLocator`` runs.  Three frames where the avatar was located, spread
 over the run, are drawn with a cross at the located position; the panel title gives the fraction
 of steps on which it was found.  The locator has no per-game code, so any game in ale-py can be
 named; the default games are ones the test suite does not use.
@@ -15,8 +15,8 @@ import argparse
 
 import numpy as np
 
-from agents.atari import ale_for_rom
-from agents.avatar import AvatarLocator, random_play
+from envs.ale import ale_for_rom
+from envs.avatar import AvatarLocator, random_play
 
 DEFAULT_GAMES = ("alien", "centipede", "demon_attack", "gopher", "kangaroo", "road_runner")
 FRAMES_PER_GAME = 3

@@ -31,14 +31,15 @@ import time
 import numba as nb
 import numpy as np
 
-from agents import dynamics
-from agents.config import TrialConfig
-from agents.loops import ACROBOT, MOUNTAIN_CAR, run_episodes
 from agents.sarsa import SarsaAgent, greedy, hash_into, sarsa_step
-from agents.trial import build, run_trial
 from benchmarks.minimal_kernel import minimal_sarsa
 from benchmarks.pure_python import PurePythonSarsa
+from envs import dynamics
+from envs.dynamics import ACROBOT, MOUNTAIN_CAR
 from features.tiles import tile_ids
+from trials.config import TrialConfig
+from trials.loops import run_episodes
+from trials.trial import build, run_trial
 
 METHODS = ("standard", "tug_of_war")
 ENVS = {"MountainCar-v0": MOUNTAIN_CAR, "Acrobot-v1": ACROBOT}

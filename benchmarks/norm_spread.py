@@ -32,9 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.config import TrialConfig, derive_seed
-from agents.trial import build, run_trial
 from features.hashing import Hasher
+from trials.config import TrialConfig, derive_seed
+from trials.trial import build, run_trial
 
 ROOT_SEED = 2012
 GRID = 200  # states per dimension of the Mountain Car box whose feature sets are normed

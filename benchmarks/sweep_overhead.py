@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from agents.config import TrialConfig
+from trials.config import TrialConfig
 
 
 def _sweep_text(episodes: int, trials: int, every: int | str = "auto") -> str:
@@ -48,7 +48,7 @@ episode_metrics_every: {every}
 
 
 def _direct_one(config: TrialConfig) -> tuple[str, int]:
-    from agents.trial import run_trial
+    from trials.trial import run_trial
 
     r = run_trial(config)
     return config.env_id, int(r.steps)

@@ -9,7 +9,7 @@ of m weights; ``per_action`` gives each action its own table of m (m x |A| weigh
 ``--replay-alpha`` replays the trajectory generated at ``--alpha`` with another step size (the full
 vector and the hashed vectors alike), to change the scale of the values without changing the data.
 
-Hash functions run in chunks of ``agents.bias.CHUNK``. Without ``--address`` every chunk runs in this
+Hash functions run in chunks of ``experiments.bias.CHUNK``. Without ``--address`` every chunk runs in this
 process on all cores (numba threads). With ``--address`` (or ``RAY_ADDRESS``) the chunks are Ray tasks
 on that cluster. Writes ``DIR/bias.csv`` (step, method, bias, mse, n) and ``DIR/bias.png``, and logs
 both to MLflow when a tracking URI is given (``--tracking-uri`` or ``MLFLOW_TRACKING_URI``).
@@ -26,8 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.bias import BIAS_METHODS, CHUNK, Trajectory, full_vector_values, generate_trajectory, run_chunk
-from agents.config import ConfigError
+from experiments.bias import BIAS_METHODS, CHUNK, Trajectory, full_vector_values, generate_trajectory, run_chunk
+from sweep.cli import add_tracking_uri, tracking_uri_or_fail
+from trials.config import ConfigError
 
 
 def add_parser(subparsers) -> None:
@@ -48,7 +49,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the trajectory and hash functions (default: 0)")
     p.add_argument("--out", default="out/bias", help="output directory (default: %(default)s)")
     p.add_argument("--address", default=os.environ.get("RAY_ADDRESS"), help="Ray cluster address (default: local)")
-    p.add_argument("--tracking-uri", default=os.environ.get("MLFLOW_TRACKING_URI"), help="MLflow store (default: none)")
+    add_tracking_uri(p, store_required=False)
     p.set_defaults(func=run, _parser=p)
 
 
@@ -157,6 +158,7 @@ def plot(frame, path: Path, title: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     _validate(args)
+    uri = tracking_uri_or_fail(args.tracking_uri, store_required=False)  # a bad URI is refused before the work
     if args.address:
         from sweep.driver import check_ray_address
 
@@ -201,16 +203,16 @@ def run(args: argparse.Namespace) -> int:
                                                          / means.loc["dependent_sign", "bias"]),
         "out": str(out),
     }
-    if args.tracking_uri:
-        _log_mlflow(args, out, summary)
+    if uri:
+        _log_mlflow(uri, args, out, summary)
     print(json.dumps(summary))
     return 0
 
 
-def _log_mlflow(args: argparse.Namespace, out: Path, summary: dict) -> None:
+def _log_mlflow(uri: str, args: argparse.Namespace, out: Path, summary: dict) -> None:
     import mlflow
 
-    mlflow.set_tracking_uri(args.tracking_uri)
+    mlflow.set_tracking_uri(uri)
     mlflow.set_experiment("bias")
     with mlflow.start_run(run_name=f"bias-{args.env}"):
         mlflow.log_params({k: getattr(args, k) for k in ("env", "hash_functions", "steps", "m", "alpha", "gamma",

@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from sweep.cli import load_spec_or_fail, tracking_uri_or_fail
+from sweep.cli import add_tracking_uri, load_spec_or_fail, tracking_uri_or_fail
 
 __all__ = ["add_parser", "main"]
 
@@ -34,11 +34,7 @@ def add_parser(subparsers) -> None:
         ),
     )
     p.add_argument("sweep", metavar="NAME_OR_FILE", help="the sweep's name, or its sweep file")
-    p.add_argument(
-        "--tracking-uri",
-        default=None,
-        help="MLflow tracking URI (default: MLFLOW_TRACKING_URI, else sqlite:///mlflow.db here)",
-    )
+    add_tracking_uri(p)
     p.add_argument("--out", default=None, help="output directory (default: reports/NAME)")
     p.set_defaults(func=main)
 

@@ -1,6 +1,6 @@
 """Sweep files: parse, validate and expand one YAML file into the trials it names.
 
-A sweep file fixes every setting of ``agents.config.TrialConfig`` either to one value or, at the
+A sweep file fixes every setting of ``trials.config.TrialConfig`` either to one value or, at the
 four grid keys ``env.id``, ``hashing``, ``m`` and ``alpha``, to a list of values (a grid axis).
 ``cases:`` lists explicit combinations instead, for when alpha must be paired with (hashing, m) as
 in the paper's Atari settings (Sec. 4.2).  ``trials: N`` gives N trials per grid cell.
@@ -41,7 +41,7 @@ from typing import Any
 
 import yaml
 
-from agents.config import (
+from trials.config import (
     BYTES_PER_WEIGHT,
     SETTINGS,
     ConfigError,
@@ -52,7 +52,7 @@ from agents.config import (
     not_applicable,
     table_weights,
 )
-from agents.config import short_repr as _show
+from trials.config import short_repr as _show
 
 __all__ = [
     "SpecError",
@@ -67,7 +67,7 @@ __all__ = [
     "DEFAULT_MAX_RETRIES",
 ]
 
-# Every name below derives from the one table of settings, ``agents.config.SETTINGS``.
+# Every name below derives from the one table of settings, ``trials.config.SETTINGS``.
 _SWEEP_SETTINGS = tuple(s for s in SETTINGS if s.key is not None)
 
 GRID_KEYS = tuple(s.key for s in _SWEEP_SETTINGS if s.grid)
@@ -672,7 +672,7 @@ def trial_memory(config: TrialConfig) -> dict[str, int]:
     """An estimate of a trial's memory, in bytes, by the ``TrialConfig`` field that drives each part.
 
     ``m``: the table, m x actions (``hashing`` when ``none``: the full vector) x
-    ``agents.config.BYTES_PER_WEIGHT``; ``tilings``: the tile coder's offsets; ``episodes``: the
+    ``trials.config.BYTES_PER_WEIGHT``; ``tilings``: the tile coder's offsets; ``episodes``: the
     per-episode returns and lengths.  It builds no environment beyond reading its spaces.
     """
     if is_atari(config.env_id):
@@ -680,9 +680,9 @@ def trial_memory(config: TrialConfig) -> dict[str, int]:
 
         n_actions, n_features, tilings, dims = _ATARI_ACTIONS, FEATURE_SPACE_SIZE, 0, 0
     else:
-        from agents.envs import env_spec
+        from trials.trial import resolve_env
 
-        spec = env_spec(config)
+        spec = resolve_env(config)
         n_actions, dims = spec.n_actions, int(spec.low.shape[0])
         tilings = config.tilings or spec.tilings
         bins = spec.bins if config.bins is None else config.bins
@@ -729,7 +729,7 @@ def check_memory(config: TrialConfig, available: int | None = None) -> None:
 
 def _runnable(cell: dict[str, tuple[Any, str]], config: TrialConfig) -> None:
     """Ask the learner whether a cell's configuration can run (bounds, env kwargs, memory), doing no work."""
-    from agents.trial import validate
+    from trials.trial import validate
 
     try:
         check_memory(config)

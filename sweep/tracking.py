@@ -47,8 +47,8 @@ from mlflow import MlflowClient
 from mlflow.entities import Metric, Param, Run, RunStatus, RunTag, ViewType
 from mlflow.exceptions import MlflowException
 
-from agents.config import SETTINGS, TrialConfig, TrialResult, setting
 from sweep.spec import SweepSpec, Trial
+from trials.config import SETTINGS, TrialConfig, TrialResult, setting
 
 __all__ = [
     "DEFAULT_TRACKING_URI",
@@ -236,7 +236,7 @@ def _param(v: Any) -> str:
 
 
 def trial_params(config: TrialConfig, feature_kind: str = "tiles") -> dict[str, str]:
-    """The MLflow params of a trial: one per ``agents.config.SETTINGS`` entry, under its param name
+    """The MLflow params of a trial: one per ``trials.config.SETTINGS`` entry, under its param name
     (``lambda``, not ``lambda_``), plus ``features`` (the kind) and ``version``; values as strings.
 
     Real-valued settings are logged as floats (``alpha: 1`` is ``1.0``), so that the param does not

@@ -7,7 +7,7 @@ import json
 import sys
 import time
 
-from agents.config import SETTINGS, ConfigError, TrialConfig, default_eval_episodes, is_atari, not_applicable, setting
+from trials.config import SETTINGS, ConfigError, TrialConfig, default_eval_episodes, is_atari, not_applicable, setting
 
 
 def flag(field_name: str) -> str:
@@ -93,8 +93,8 @@ def config_from_args(args: argparse.Namespace) -> TrialConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agents.trial import run_trial, validate
     from sweep.spec import check_memory
+    from trials.trial import run_trial, validate
 
     try:
         config = config_from_args(args)

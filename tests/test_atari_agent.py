@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 
-from agents.atari import AtariAgent, hashed_state, make_ale, rom_name
-from agents.avatar import AvatarLocator
-from agents.config import ConfigError, TrialConfig
-from agents.trial import run_trial, validate
+from agents.atari import AtariAgent, hashed_state
+from envs.ale import make_ale, rom_name
+from envs.avatar import AvatarLocator
 from features import atari as fa
 from features.hashing import Hasher
+from trials.config import ConfigError, TrialConfig
+from trials.trial import run_trial, validate
 
 TRAINING_GAMES = ("Asterix", "BeamRider", "Freeway", "Seaquest", "SpaceInvaders")
 # The paper's step sizes (Sec. 4.2.2), here at its smallest and largest table.

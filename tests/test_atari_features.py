@@ -180,7 +180,7 @@ def test_compiled_core_with_negative_avatar_row_gives_no_relative_features():
 
 
 def ale_frames(game: str, steps: int, seed: int = 0) -> list[np.ndarray]:
-    from agents.atari import ale_for_rom
+    from envs.ale import ale_for_rom
 
     ale = ale_for_rom(game, "paper", seed)
     actions = ale.getLegalActionSet()

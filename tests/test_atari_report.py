@@ -14,11 +14,11 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from agents.config import TrialResult
 from sweep.cli import main
 from sweep.report import game_name, make_report
 from sweep.spec import parse_spec
 from sweep.tracking import TAG_ROLE, Tracking
+from trials.config import TrialResult
 
 SWEEP = """\
 name: atari-report-test

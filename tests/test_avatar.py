@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.avatar import AvatarLocator, bounding_box, colour_median, contingent_region, random_play
+from envs.avatar import AvatarLocator, bounding_box, colour_median, contingent_region, random_play
 
 NOOP, FIRE, UP, RIGHT, LEFT, DOWN = range(6)
 
@@ -86,7 +86,7 @@ def test_frozen_game_gives_none():
 
 
 def make_ale(game: str, sticky: float = 0.0, seed: int = 0):
-    from agents.atari import ale_for_rom
+    from envs.ale import ale_for_rom
 
     return ale_for_rom(game, "machado2018" if sticky else "paper", seed)
 

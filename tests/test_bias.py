@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from agents.bias import BIAS_METHODS, chunk_params, full_vector_values, generate_trajectory, run_chunk
+from experiments.bias import BIAS_METHODS, chunk_params, full_vector_values, generate_trajectory, run_chunk
 from features.hashing import METHOD_CODES, buckets_array, signs_array, with_modulus
 
 

@@ -60,7 +60,7 @@ def _config(*args: str):
 
 
 def test_flags_set_the_trial_config_and_leave_the_rest_at_its_defaults():
-    from agents.config import TrialConfig
+    from trials.config import TrialConfig
 
     c = _config("--lambda", "0.5", "--trace-threshold", "0.01", "--env-kwarg", "book_or_nips=book", "--env",
                 "Acrobot-v1")

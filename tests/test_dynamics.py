@@ -1,4 +1,4 @@
-"""The compiled dynamics of ``agents.dynamics`` against gymnasium's own MountainCar-v0 and Acrobot-v1.
+"""The compiled dynamics of ``envs.dynamics`` against gymnasium's own MountainCar-v0 and Acrobot-v1.
 
 Every comparison runs the real gymnasium environment side by side with the compiled step, on
 fixed-seed action sequences, and checks state, observation, reward and ``terminated`` after every
@@ -12,7 +12,7 @@ import numba as nb
 import numpy as np
 import pytest
 
-from agents import dynamics
+from envs import dynamics
 
 TOL = 1e-9
 
@@ -200,17 +200,16 @@ def test_acrobot_defaults_to_the_books_dynamics_as_gymnasium_does():
     """The project's default Acrobot is gymnasium's default (the book's equations); nips is an option."""
     from gymnasium.envs.classic_control.acrobot import AcrobotEnv
 
-    from agents.baselines import random_agent_lengths
-    from agents.config import TrialConfig
-    from agents.envs import env_spec, make_env
+    from envs.registry import env_spec, make_env
+    from trials.baselines import random_agent_lengths
 
     assert AcrobotEnv.book_or_nips == "book"
-    spec = env_spec(TrialConfig(env_id="Acrobot-v1"))
+    spec = env_spec("Acrobot-v1")
     assert spec.env_kwargs == {"book_or_nips": "book"}
     env = make_env(spec, 10)
     assert env.unwrapped.book_or_nips == "book"
     env.close()
-    nips = env_spec(TrialConfig(env_id="Acrobot-v1", env_kwargs={"book_or_nips": "nips"}))
+    nips = env_spec("Acrobot-v1", {"book_or_nips": "nips"})
     assert nips.env_kwargs == {"book_or_nips": "nips"}
     # the random-agent reference level follows the same default
     default = random_agent_lengths("Acrobot-v1", episodes=20, max_episode_steps=2000)

@@ -9,10 +9,10 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from agents.config import TrialResult
 from sweep.cli import main
 from sweep.report import best_alpha, make_report
 from sweep.tracking import TAG_KEY, Tracking
+from trials.config import TrialResult
 
 SWEEP = """\
 name: report-test
@@ -265,7 +265,7 @@ def _expected_selection(planted):
 
 
 def test_figure2_points_follow_the_papers_selection_rule(fig2_store, fig2_report):
-    from agents.baselines import random_agent_lengths
+    from trials.baselines import random_agent_lengths
 
     spec, uri, planted, _ = fig2_store
     rep, out = fig2_report

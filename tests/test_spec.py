@@ -382,11 +382,11 @@ def test_the_epsilon_probe_pairs_with_the_shared_table_probe():
 
 
 def test_every_setting_has_one_name_per_place_and_the_places_agree():
-    """agents.config.SETTINGS is the only table: the sweep keys, CLI flags and MLflow params derive from it."""
-    from agents.config import SETTINGS, TrialConfig
+    """trials.config.SETTINGS is the only table: the sweep keys, CLI flags and MLflow params derive from it."""
     from sweep.cli import build_parser
     from sweep.spec import CASE_KEYS, TOP_KEYS
     from sweep.tracking import trial_params
+    from trials.config import SETTINGS, TrialConfig
 
     params = trial_params(TrialConfig())
     assert [s.param for s in SETTINGS] == [p for p in params if p not in ("features", "version")]
@@ -502,8 +502,8 @@ def test_files_that_are_not_small_utf8_text_are_refused(tmp_path, data, reason):
 
 def test_the_memory_check_counts_actions_layout_and_the_full_vector():
     """The estimate follows the learner's table: m x actions (per_action), m (shared), features x actions (none)."""
-    from agents.config import BYTES_PER_WEIGHT, ConfigError, TrialConfig
     from sweep.spec import check_memory, trial_memory
+    from trials.config import BYTES_PER_WEIGHT, ConfigError, TrialConfig
 
     per_action = trial_memory(TrialConfig(m=1000))["m"]
     assert per_action == 1000 * 3 * BYTES_PER_WEIGHT  # Mountain Car has 3 actions

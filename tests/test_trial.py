@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from agents.config import ConfigError, TrialConfig, derive_seed
-from agents.trial import build, run_trial
+from trials.config import ConfigError, TrialConfig, derive_seed
+from trials.trial import build, run_trial
 
 CARTPOLE_BOUNDS = dict(low=(-2.4, -3.0, -0.21, -3.5), high=(2.4, 3.0, 0.21, 3.5))
 
@@ -136,9 +136,9 @@ def test_derive_seed_is_deterministic_and_separates_parts():
 
 
 def _trained_mountain_car_agent(epsilon: float):
-    from agents import dynamics
-    from agents.loops import MOUNTAIN_CAR, run_episodes
     from agents.sarsa import SarsaAgent
+    from envs import dynamics
+    from trials.loops import MOUNTAIN_CAR, run_episodes
 
     spec, coder, hasher, _ = build(TrialConfig(hashing="tug_of_war", m=300, epsilon=epsilon))
     agent = SarsaAgent(3, hasher, coder.tilings, seed=1, alpha=0.1, gamma=1.0, lambda_=0.9, epsilon=epsilon,

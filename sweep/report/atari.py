@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from envs.ale import is_atari
 from sweep.report import style
 from sweep.report.summary import PAIRS
 from sweep.stats import welch
@@ -57,7 +58,7 @@ def normalized_scores(trials: pd.DataFrame) -> pd.DataFrame:
         deviation over trials, NaN below 2), ``n``, ``z``, then ``alpha``, ``diverged`` (trials) and ``env_id``.
     """
     cols = ["game", "hashing", "m", "score_mean", "score_std", "n", "z", "alpha", "diverged", "env_id"]
-    t = trials[trials["env_id"].str.startswith("ALE/")]
+    t = trials[trials["env_id"].map(is_atari)]
     rows = []
     for (env_id, hashing, m, alpha), g in t.groupby(["env_id", "hashing", "m", "alpha"], sort=True):
         x = g["final_score"].dropna().to_numpy(dtype=np.float64)
@@ -175,7 +176,7 @@ def welch_counts(trials: pd.DataFrame, level: float = 0.99) -> tuple[pd.DataFram
         ``method_mean``, ``baseline_mean``, ``method_n``, ``baseline_n``, ``t``, ``p_value``,
         ``testable``, ``verdict`` (one of the three count names), ``method_alpha``, ``baseline_alpha``.
     """
-    atari = trials[trials["env_id"].str.startswith("ALE/")]
+    atari = trials[trials["env_id"].map(is_atari)]
     several = atari.groupby(["env_id", "hashing", "m"])["alpha"].nunique()
     if (several > 1).any():
         env_id, hashing, m = several[several > 1].index[0]

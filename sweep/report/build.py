@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from envs.ale import is_atari
 from sweep.report.atari import (
     atari_alpha_selection,
     normalized_scores,
@@ -80,9 +81,9 @@ def make_report(name: str, uri: str, out_dir: str | Path) -> Report:
         for r in rep.performance[rep.performance["note"] != ""].itertuples():
             rep.notes.append(f"Figure 2, {r.env_id}, {r.hashing}, m={r.m}: no point, {r.note} (alphas {r.alphas})")
 
-    atari = trials[trials["env_id"].str.startswith("ALE/")]
+    atari = trials[trials["env_id"].map(is_atari)]
     if not atari.empty:
-        pooled = pooled_settings(runs, env_ids.str.startswith("ALE/"))
+        pooled = pooled_settings(runs, env_ids.map(is_atari))
         if pooled:
             rep.notes.append(f"the Atari analysis pools runs whose {', '.join(pooled)} differ")
         scores = normalized_scores(atari)

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from envs.registry import COMPILED
 from sweep.report import style
 from sweep.report.summary import PAIRS, alpha_list, possible_range
 from sweep.stats import bootstrap_ci, mean_ci, welch
@@ -29,7 +30,7 @@ __all__ = [
     "plot_performance",
 ]
 
-FIGURE2_ENVS = ("MountainCar-v0", "Acrobot-v1")
+FIGURE2_ENVS = tuple(COMPILED)  # the environments with compiled dynamics: Mountain Car and Acrobot
 """The environments of the paper's Figure 2, in its panel order (left, right)."""
 
 STEPS_RULE = "lowest mean eval_length_mean (evaluation steps) among never-diverged alphas"
@@ -39,10 +40,10 @@ STEPS_RULE = "lowest mean eval_length_mean (evaluation steps) among never-diverg
 def random_agent_steps(env_id: str, max_episode_steps: int = 5000, env_kwargs: dict | None = None) -> float:
     """Mean steps to goal of the uniformly random policy: Figure 2's reference level.
 
-    The mean of ``agents.baselines.random_agent_lengths(env_id, episodes=500, max_episode_steps, seed=0)``
+    The mean of ``trials.baselines.random_agent_lengths(env_id, episodes=500, max_episode_steps, seed=0)``
     (capped episodes count at the cap), with Acrobot's ``book_or_nips`` taken from the runs' ``env_kwargs``.
     """
-    from agents.baselines import random_agent_lengths
+    from trials.baselines import random_agent_lengths
 
     kwargs = {}
     if env_kwargs and "book_or_nips" in env_kwargs:

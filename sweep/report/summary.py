@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from agents.config import TrialConfig
 from sweep.report import style
 from sweep.stats import bootstrap_ci, mean_ci
 from sweep.tracking import (
@@ -33,6 +32,7 @@ from sweep.tracking import (
     slug,
     trial_params,
 )
+from trials.config import TrialConfig
 
 __all__ = [
     "METRICS",

@@ -11,7 +11,7 @@ Dopamine-style agent interface (``begin_episode`` / ``step`` / ``end_episode``) 
 
 The bookkeeping lives here once: an episode cut short by the step budget or by divergence is not
 recorded, the budget stops the run between episodes, and progress is reported at most every
-``REPORT_SECONDS``.  (The compiled classic-control path, ``agents.loops.run_episodes``, keeps the
+``REPORT_SECONDS``.  (The compiled classic-control path, ``trials.loops.run_episodes``, keeps the
 same rules inside numba.)
 """
 
@@ -23,7 +23,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from agents.config import TrialConfig, TrialResult
+from trials.config import TrialConfig, TrialResult
 
 __all__ = ["EpisodeEnv", "Progress", "REPORT_SECONDS", "play_episodes", "train_then_evaluate"]
 

@@ -1,7 +1,7 @@
 """Run one trial: train hashed SARSA(lambda) for ``episodes``, then evaluate with alpha = 0.
 
 ``run_trial`` is the single entry point that the CLI, the sweep actors and the benchmarks call.  It
-needs no Ray and no MLflow.  Mountain Car and Acrobot run on the compiled path (``agents.loops``);
+needs no Ray and no MLflow.  Mountain Car and Acrobot run on the compiled path (``trials.loops``);
 any other Box/Discrete gymnasium env runs on the generic path, which steps the gymnasium env from
 Python and calls the same compiled agent kernels.  For the same config both paths give the same
 episodes.
@@ -16,24 +16,32 @@ import time
 
 import numpy as np
 
-from agents import dynamics
-from agents.atari import check_atari, is_atari, run_atari_trial
-from agents.config import ConfigError, TrialConfig, TrialResult, derive_seed
-from agents.envs import EnvSpec, env_spec, make_env, observe, reset
-from agents.episodes import Progress, play_episodes, train_then_evaluate
-from agents.loops import ACROBOT, run_episodes
 from agents.sarsa import SarsaAgent
+from envs.errors import EnvError
+from envs.registry import EnvSpec, env_spec, make_env, observe, reset
 from features.hashing import Hasher
 from features.tiles import TileCoder
+from trials.atari import check_atari, run_atari_trial
+from trials.config import ConfigError, TrialConfig, TrialResult, derive_seed, is_atari
+from trials.episodes import Progress, play_episodes, train_then_evaluate
+from trials.loops import run_episodes
 
-__all__ = ["run_trial", "build", "validate", "Progress"]
+__all__ = ["run_trial", "build", "validate", "resolve_env", "Progress"]
 
 _CHUNK_SECONDS = 0.5  # how long one compiled chunk of episodes should take (and so how often progress comes)
 
 
+def resolve_env(config: TrialConfig) -> EnvSpec:
+    """``envs.registry.env_spec`` for a config; its EnvError becomes the ConfigError of the same key."""
+    try:
+        return env_spec(config.env_id, config.env_kwargs)
+    except EnvError as err:
+        raise ConfigError(err.key, err.reason) from None
+
+
 def build(config: TrialConfig) -> tuple[EnvSpec, TileCoder, Hasher, str]:
     """Resolve a config into (env spec, tile coder, hasher, path); raises ConfigError if it cannot run."""
-    spec = env_spec(config)
+    spec = resolve_env(config)
     low = spec.low if config.low is None else np.asarray(config.low, dtype=np.float64)
     high = spec.high if config.high is None else np.asarray(config.high, dtype=np.float64)
     if low.shape != spec.low.shape:
@@ -76,7 +84,7 @@ def run_trial(config: TrialConfig, progress: Progress | None = None) -> TrialRes
 
     Returns a TrialResult whose outcome is ``diverged`` if the weights blew up (learning stops,
     evaluation is skipped, and only the episodes before divergence are kept) and ``completed``
-    otherwise.  ``ALE/...`` ids run through ``agents.atari``.
+    otherwise.  ``ALE/...`` ids run through ``trials.atari``.
     """
     if is_atari(config.env_id):
         check_atari(config)
@@ -99,18 +107,14 @@ def run_trial(config: TrialConfig, progress: Progress | None = None) -> TrialRes
 
 
 class _Compiled:
-    """Chunks of episodes inside ``agents.loops.run_episodes``; chunk sizes adapt to ~0.5 s."""
+    """Chunks of episodes inside ``trials.loops.run_episodes``; chunk sizes adapt to ~0.5 s."""
 
     def __init__(self, spec: EnvSpec, coder: TileCoder, agent: SarsaAgent, env_seed: int, config: TrialConfig):
         self.spec, self.coder, self.agent, self.config = spec, coder, agent, config
-        self.nips = spec.env_kwargs.get("book_or_nips") == "nips"
-        # The same stream gymnasium's AcrobotEnv draws its reset states from after reset(seed=env_seed).
+        self.env = spec.compiled
+        self.variant = self.env.variant(spec.env_kwargs)
+        # The same stream gymnasium's env draws its reset states from after reset(seed=env_seed).
         self.reset_rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(env_seed)))
-
-    def _starts(self, n: int) -> np.ndarray:
-        if self.spec.compiled == ACROBOT:
-            return dynamics.acrobot_initial_states(self.reset_rng, n)
-        return np.tile(np.asarray(self.spec.fixed_start, dtype=np.float64), (n, 1))
 
     def run(self, episodes: int, budget: int, progress: Progress | None) -> tuple[np.ndarray, np.ndarray, int]:
         returns = np.zeros(episodes)
@@ -121,9 +125,10 @@ class _Compiled:
             n = min(chunk, episodes - done)
             t0 = time.perf_counter()
             remaining = -1 if budget < 0 else budget - steps
+            starts = self.env.starts(self.reset_rng, n)
             ran, took, _ = run_episodes(
-                self.spec.compiled, self.nips, self._starts(n), self.config.max_episode_steps, remaining,
-                a.state, a.hsh, self.coder.kernel_args, a.rng, returns[done:done + n], lengths[done:done + n],
+                self.env.code, self.variant, starts, self.config.max_episode_steps, remaining, a.state, a.hsh,
+                self.coder.kernel_args, a.rng, returns[done:done + n], lengths[done:done + n],
             )
             done += ran
             steps += took
@@ -148,7 +153,7 @@ class _Generic:
         self.next_seed: int | None = env_seed
         self.obs = None
 
-    # The three EpisodeEnv methods (agents.episodes).
+    # The three EpisodeEnv methods (trials.episodes).
     def reset(self) -> tuple:
         obs = reset(self.env, self.spec, self.next_seed)
         self.next_seed = None

@@ -31,11 +31,11 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from agents.config import TrialConfig, derive_seed
-from agents.envs import make_env, observe, reset
 from agents.sarsa import SarsaAgent
-from agents.trial import build
+from envs.registry import make_env, observe, reset
 from features.hashing import DEPENDENT_SIGN, MERSENNE_P, STANDARD, TUG_OF_WAR, Hasher, bucket, sign, with_modulus
+from trials.config import TrialConfig, derive_seed
+from trials.trial import build
 
 __all__ = ["Trajectory", "generate_trajectory", "full_vector_values", "chunk_params", "bias_sums", "BIAS_METHODS"]
 

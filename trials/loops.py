@@ -1,7 +1,7 @@
 """Compiled episode loops for Mountain Car and Acrobot: dynamics, tile coding, hashing and learning
 all inside one numba call per chunk of episodes, so there is no per-step Python.
 
-The loop calls exactly the kernels of ``agents.sarsa`` and the dynamics of ``agents.dynamics`` that
+The loop calls exactly the kernels of ``agents.sarsa`` and the dynamics of ``envs.dynamics`` that
 the generic gymnasium path uses, in the same order and with the same random stream, so the two paths
 give identical episodes for the same seeds (tested).
 
@@ -17,35 +17,11 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from agents import dynamics
 from agents.sarsa import clear_traces, greedy, hash_into, make_current, sarsa_end, sarsa_step
+from envs import dynamics
 from features.tiles import tile_ids
 
-__all__ = ["MOUNTAIN_CAR", "ACROBOT", "run_episodes"]
-
-MOUNTAIN_CAR = 0
-ACROBOT = 1
-
-
-@nb.njit(cache=True, inline="always")
-def _env_step(env, nips, state, action):
-    if env == MOUNTAIN_CAR:
-        terminated = dynamics.mountain_car_step(state, action)
-        return terminated, dynamics.mountain_car_reward(terminated)
-    terminated = dynamics.acrobot_step(state, action, nips)
-    return terminated, dynamics.acrobot_reward(terminated)
-
-
-@nb.njit(cache=True, inline="always")
-def _observe(env, state, obs, fresh):
-    if env == MOUNTAIN_CAR:
-        dynamics.mountain_car_observe(state, obs)
-    elif fresh:
-        # gymnasium's reset state is float32, observed with numpy's float32 sin/cos
-        dynamics.acrobot_observe_reset(state, obs)
-    else:
-        dynamics.acrobot_observe(state, obs)
-
+__all__ = ["run_episodes"]
 
 @nb.njit(cache=True, inline="always")
 def _same_start(starts, a, b):
@@ -57,7 +33,7 @@ def _same_start(starts, a, b):
 
 @nb.njit(cache=True)
 def run_episodes(
-    env, nips, starts, max_episode_steps, step_budget,
+    env, variant, starts, max_episode_steps, step_budget,
     agent, hsh, tiles, rng, returns, lengths,
 ):
     """Run up to ``starts.shape[0]`` episodes from the given start states; returns (episodes, steps, copied).
@@ -68,8 +44,8 @@ def run_episodes(
     ``step_budget`` (< 0 for none) agent steps have been taken (the cut episode is not recorded).
 
     Args:
-      env: MOUNTAIN_CAR or ACROBOT.
-      nips: Acrobot dynamics of Sutton 1996 (True) or the book's (False).
+      env: a code of ``envs.dynamics`` (``envs.registry.COMPILED[env_id].code``).
+      variant: the dynamics variant (``CompiledEnv.variant``: Acrobot's nips equations when True).
       starts: float64[n, state_dim] start states.
       agent: the ``agents.sarsa.AgentState``.
       hsh: the ``agents.sarsa.Hashing``.
@@ -101,7 +77,7 @@ def run_episodes(
         learning_before = v.learning
         # begin_episode, written out over the unpacked state
         clear_traces(b, tr, tg, lv, sl, v)
-        _observe(env, state, obs, True)
+        dynamics.observe(env, state, obs, True)
         tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
         hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
         a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
@@ -110,13 +86,13 @@ def run_episodes(
         t = 0
         cut = False  # stopped by the step budget: not a finished episode
         while True:
-            terminated, r = _env_step(env, nips, state, a)
+            terminated, r = dynamics.step(env, variant, state, a)
             ret += r
             t += 1
             if terminated:
                 sarsa_end(b, tr, tg, lv, sl, ci, cs, v, s, r)
                 break
-            _observe(env, state, obs, False)
+            dynamics.observe(env, state, obs, False)
             tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
             # step, written out over the unpacked state
             hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)

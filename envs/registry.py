@@ -26,11 +26,63 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from agents import dynamics
-from agents.config import ConfigError, TrialConfig
-from agents.loops import ACROBOT, MOUNTAIN_CAR
+from envs import dynamics
+from envs.errors import EnvError
 
-__all__ = ["EnvSpec", "env_spec", "make_env", "is_known_env"]
+__all__ = ["EnvError", "EnvSpec", "CompiledEnv", "COMPILED", "env_spec", "make_env", "is_known_env", "reset", "observe"]
+
+
+@dataclass(frozen=True)
+class CompiledEnv:
+    """One environment with compiled dynamics (``envs.dynamics``): the one table entry it needs."""
+
+    code: int  # its code in envs.dynamics.step / observe
+    tilings: int
+    bins: int
+    low: np.ndarray
+    high: np.ndarray
+    kwargs: dict  # the env kwargs it takes, with their defaults
+    fixed_start: tuple[float, ...] | None  # the paper's fixed start, or None to draw gymnasium's
+    transform: Callable[[np.ndarray], np.ndarray] | None  # observation -> the tiled vector
+    # start states of n episodes from gymnasium's reset generator (used when fixed_start is None)
+    draw_starts: Callable[[np.random.Generator, int], np.ndarray] | None
+    # the dynamics variant passed to envs.dynamics.step, from the env kwargs
+    variant: Callable[[dict], bool]
+
+    def starts(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """float64[n, state_dim] start states for the next n episodes."""
+        if self.fixed_start is not None:
+            return np.tile(np.asarray(self.fixed_start, dtype=np.float64), (n, 1))
+        return self.draw_starts(rng, n)
+
+
+def _acrobot_transform(obs: np.ndarray) -> np.ndarray:
+    out = np.empty(4, dtype=np.float64)
+    dynamics.acrobot_angles(np.asarray(obs, dtype=np.float64), out)
+    return out
+
+
+def _acrobot_kwargs(kwargs: dict) -> None:
+    if kwargs["book_or_nips"] not in ("book", "nips"):
+        raise EnvError("env_kwargs", f"book_or_nips must be 'book' or 'nips'; got {kwargs['book_or_nips']!r}")
+
+
+COMPILED = {
+    "MountainCar-v0": CompiledEnv(
+        code=dynamics.MOUNTAIN_CAR, tilings=10, bins=9, low=dynamics.MOUNTAIN_CAR_LOW,
+        high=dynamics.MOUNTAIN_CAR_HIGH, kwargs={}, fixed_start=dynamics.MOUNTAIN_CAR_START, transform=None,
+        draw_starts=None, variant=lambda kwargs: False,
+    ),
+    "Acrobot-v1": CompiledEnv(
+        code=dynamics.ACROBOT, tilings=48, bins=6, low=dynamics.ACROBOT_LOW, high=dynamics.ACROBOT_HIGH,
+        kwargs={"book_or_nips": "book"}, fixed_start=None, transform=_acrobot_transform,
+        draw_starts=dynamics.acrobot_initial_states, variant=lambda kwargs: kwargs["book_or_nips"] == "nips",
+    ),
+}
+"""The environments with compiled dynamics, by gymnasium id (Figure 2's environments)."""
+_CHECK_KWARGS = {"Acrobot-v1": _acrobot_kwargs}
+GENERIC_TILINGS = 8
+GENERIC_BINS = 8
 
 
 @dataclass(frozen=True)
@@ -43,32 +95,10 @@ class EnvSpec:
     high: np.ndarray
     tilings: int
     bins: int
-    compiled: int | None  # MOUNTAIN_CAR, ACROBOT or None (generic path only)
+    compiled: CompiledEnv | None  # None: the generic gymnasium path only
     transform: Callable[[np.ndarray], np.ndarray] | None
     fixed_start: tuple[float, ...] | None
     env_kwargs: dict
-
-
-def _acrobot_transform(obs: np.ndarray) -> np.ndarray:
-    out = np.empty(4, dtype=np.float64)
-    dynamics.acrobot_angles(np.asarray(obs, dtype=np.float64), out)
-    return out
-
-
-_SPECIAL = {
-    "MountainCar-v0": dict(
-        tilings=10, bins=9, compiled=MOUNTAIN_CAR, transform=None,
-        fixed_start=dynamics.MOUNTAIN_CAR_START, kwargs={},
-        low=dynamics.MOUNTAIN_CAR_LOW, high=dynamics.MOUNTAIN_CAR_HIGH,
-    ),
-    "Acrobot-v1": dict(
-        tilings=48, bins=6, compiled=ACROBOT, transform=_acrobot_transform,
-        fixed_start=None, kwargs={"book_or_nips": "book"},
-        low=dynamics.ACROBOT_LOW, high=dynamics.ACROBOT_HIGH,
-    ),
-}
-GENERIC_TILINGS = 8
-GENERIC_BINS = 8
 
 
 def is_known_env(env_id: str) -> bool:
@@ -76,35 +106,34 @@ def is_known_env(env_id: str) -> bool:
     return env_id in gym.envs.registry
 
 
-def env_spec(config: TrialConfig) -> EnvSpec:
-    """Resolve how ``config.env_id`` is run; raises ConfigError for unknown or unsupported envs."""
-    env_id = config.env_id
+def env_spec(env_id: str, env_kwargs: dict | None = None) -> EnvSpec:
+    """Resolve how ``env_id`` is run; raises EnvError for unknown or unsupported envs."""
+    env_kwargs = dict(env_kwargs or {})
     if not is_known_env(env_id):
         close = [k for k in gym.envs.registry if k.lower().startswith(env_id.split("-")[0].lower()[:4])][:5]
         hint = f" (did you mean {', '.join(close)}?)" if close else ""
-        raise ConfigError("env_id", f"unknown gymnasium environment {env_id!r}{hint}")
-    special = _SPECIAL.get(env_id)
-    if special is not None:
-        unknown = set(config.env_kwargs) - set(special["kwargs"])
+        raise EnvError("env_id", f"unknown gymnasium environment {env_id!r}{hint}")
+    entry = COMPILED.get(env_id)
+    if entry is not None:
+        unknown = set(env_kwargs) - set(entry.kwargs)
         if unknown:
-            raise ConfigError("env_kwargs", f"{env_id} takes only {sorted(special['kwargs'])}; got {sorted(unknown)}")
-        kwargs = {**special["kwargs"], **config.env_kwargs}
-        if special["compiled"] == ACROBOT and kwargs["book_or_nips"] not in ("book", "nips"):
-            raise ConfigError("env_kwargs", f"book_or_nips must be 'book' or 'nips'; got {kwargs['book_or_nips']!r}")
-        return EnvSpec(env_id, 3, np.asarray(special["low"], float), np.asarray(special["high"], float),
-                       special["tilings"], special["bins"], special["compiled"], special["transform"],
-                       special["fixed_start"], kwargs)
-    env = gym.make(env_id, **config.env_kwargs)
+            raise EnvError("env_kwargs", f"{env_id} takes only {sorted(entry.kwargs)}; got {sorted(unknown)}")
+        kwargs = {**entry.kwargs, **env_kwargs}
+        if env_id in _CHECK_KWARGS:
+            _CHECK_KWARGS[env_id](kwargs)
+        return EnvSpec(env_id, 3, np.asarray(entry.low, float), np.asarray(entry.high, float), entry.tilings,
+                       entry.bins, entry, entry.transform, entry.fixed_start, kwargs)
+    env = gym.make(env_id, **env_kwargs)
     try:
         obs_space, act_space = env.observation_space, env.action_space
     finally:
         env.close()
     if not isinstance(act_space, gym.spaces.Discrete):
-        raise ConfigError("env_id", f"{env_id} has {type(act_space).__name__} actions; SARSA needs Discrete")
+        raise EnvError("env_id", f"{env_id} has {type(act_space).__name__} actions; SARSA needs Discrete")
     if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
-        raise ConfigError("env_id", f"{env_id} needs a 1-D Box observation space for tile coding")
+        raise EnvError("env_id", f"{env_id} needs a 1-D Box observation space for tile coding")
     return EnvSpec(env_id, int(act_space.n), np.asarray(obs_space.low, float), np.asarray(obs_space.high, float),
-                   GENERIC_TILINGS, GENERIC_BINS, None, None, None, dict(config.env_kwargs))
+                   GENERIC_TILINGS, GENERIC_BINS, None, None, None, env_kwargs)
 
 
 def make_env(spec: EnvSpec, max_episode_steps: int) -> gym.Env:

@@ -12,7 +12,7 @@ Choices (the paper is Bellemare, Veness & Bowling, NIPS 2012, Sec. 4.2.1):
 * Mountain Car starts from the fixed state ``MOUNTAIN_CAR_START = (-0.5, 0.0)`` ("we used the
   fixed starting-state version of Mountain Car"), not gymnasium's uniform [-0.6, -0.4] position.
   Reward is -1 on every step, the terminal one included (``mountain_car_reward``).
-* Acrobot uses ``book_or_nips="book"`` by default in this project (``agents.envs``), as gymnasium
+* Acrobot uses ``book_or_nips="book"`` by default in this project (``envs.registry``), as gymnasium
   does: the book's equations (Sutton & Barto) add a ``-m2 l1 lc2 dtheta1^2 sin(theta2)`` term to
   ``ddtheta2`` that the NIPS paper's printed equations lack, and gymnasium's ``AcrobotEnv``
   docstring records that "R. Sutton confirmed in personal correspondence that the experimental
@@ -461,3 +461,35 @@ def acrobot_initial_states(rng: np.random.Generator, n: int) -> np.ndarray:
         # One call per reset, like gymnasium, so the stream is consumed identically.
         out[i] = rng.uniform(low=_AC_RESET_LOW, high=_AC_RESET_HIGH, size=(4,)).astype(np.float32)
     return out
+
+
+# The compiled environments' codes, and the one dispatch on them.  A new compiled environment adds its
+# step/observe functions above, a code and a branch in ``step`` and ``observe`` here, and one entry in
+# ``envs.registry.COMPILED``.
+MOUNTAIN_CAR = 0
+ACROBOT = 1
+
+
+@nb.njit(cache=True, inline="always")
+def step(env, variant, state, action):
+    """One step of compiled environment ``env`` in place; returns (terminated, reward).
+
+    ``variant`` is the environment's dynamics variant (Acrobot: True for ``book_or_nips="nips"``).
+    """
+    if env == MOUNTAIN_CAR:
+        terminated = mountain_car_step(state, action)
+        return terminated, mountain_car_reward(terminated)
+    terminated = acrobot_step(state, action, variant)
+    return terminated, acrobot_reward(terminated)
+
+
+@nb.njit(cache=True, inline="always")
+def observe(env, state, obs, fresh):
+    """Gymnasium's observation of ``state`` into ``obs``; ``fresh`` for the state ``reset`` returned."""
+    if env == MOUNTAIN_CAR:
+        mountain_car_observe(state, obs)
+    elif fresh:
+        # gymnasium's reset state is float32, observed with numpy's float32 sin/cos
+        acrobot_observe_reset(state, obs)
+    else:
+        acrobot_observe(state, obs)

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from envs.ale import PROTOCOLS as ALE_PROTOCOLS
+from envs.ale import is_atari
 from features.hashing import METHODS
 
 __all__ = [
@@ -24,15 +26,16 @@ __all__ = [
 
 TRACES = ("accumulating", "replacing")
 LAYOUTS = ("per_action", "shared")
-PROTOCOLS = ("paper", "machado2018")
-"""Atari emulator protocols; ``agents.atari.PROTOCOLS`` holds each one's emulator settings."""
+PROTOCOLS = tuple(ALE_PROTOCOLS)
+"""Atari emulator protocols; ``envs.ale.PROTOCOLS`` holds each one's emulator settings."""
 PATHS = ("auto", "compiled", "generic")
 OUTCOMES = ("completed", "diverged", "failed")
 
 BYTES_PER_WEIGHT = 48
-"""Learner memory per table entry: the exact-trace agent keeps about 4 float64 and 2 int64 arrays of
-the table's size (weights, traces and their bookkeeping), 6 x 8 bytes.  Sweep files and ``sweep
-trial`` refuse a table whose m x actions x this exceeds the machine's memory before anything starts."""
+"""Learner memory per table entry, with headroom: the exact-trace agent keeps 3 float64 and 2 int64
+arrays of the table's size (``agents.sarsa.AgentState``: base, trace, trace_g, live, slot), 40 bytes.
+Sweep files and ``sweep trial`` refuse a table whose m x actions x this exceeds the machine's memory
+before anything starts."""
 
 
 def short_repr(v: Any) -> str:
@@ -44,11 +47,6 @@ _REPR = reprlib.Repr()
 _REPR.maxstring = _REPR.maxother = 80
 _REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 6
 _REPR.maxlevel = 3
-
-
-def is_atari(env_id: str) -> bool:
-    """True for the ALE's gymnasium ids (``ALE/<Game>-v5``), which run on the Atari learner."""
-    return env_id.startswith("ALE/")
 
 
 def default_eval_episodes(env_id: str) -> int:

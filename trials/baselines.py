@@ -5,16 +5,16 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from agents import dynamics
-from agents.config import derive_seed
-from agents.loops import ACROBOT, MOUNTAIN_CAR
 from agents.sarsa import rand_below
+from envs import dynamics
+from envs.registry import COMPILED
+from trials.config import derive_seed
 
 __all__ = ["random_agent_lengths"]
 
 
 @nb.njit(cache=True)
-def _random_episodes(env, nips, starts, n_actions, cap, rng, lengths):
+def _random_episodes(env, variant, starts, n_actions, cap, rng, lengths):
     state = np.zeros(starts.shape[1])
     for ep in range(starts.shape[0]):
         state[:] = starts[ep]
@@ -22,10 +22,7 @@ def _random_episodes(env, nips, starts, n_actions, cap, rng, lengths):
         while t < cap:
             a = rand_below(rng, n_actions)
             t += 1
-            if env == MOUNTAIN_CAR:
-                done = dynamics.mountain_car_step(state, a)
-            else:
-                done = dynamics.acrobot_step(state, a, nips)
+            done, _ = dynamics.step(env, variant, state, a)
             if done:
                 break
         lengths[ep] = t
@@ -35,18 +32,17 @@ def random_agent_lengths(env_id: str, episodes: int = 500, max_episode_steps: in
                          book_or_nips: str = "book") -> np.ndarray:
     """Episode lengths (steps to goal, capped) of the uniformly random policy on Mountain Car or Acrobot.
 
-    ``book_or_nips`` is Acrobot's dynamics, ``book`` by default as in ``agents.envs``.
+    ``book_or_nips`` is Acrobot's dynamics, ``book`` by default as in ``envs.registry``.
     """
     if book_or_nips not in ("book", "nips"):
         raise ValueError(f"book_or_nips must be 'book' or 'nips'; got {book_or_nips!r}")
-    if env_id == "MountainCar-v0":
-        env, starts = MOUNTAIN_CAR, np.tile(np.asarray(dynamics.MOUNTAIN_CAR_START, dtype=np.float64), (episodes, 1))
-    elif env_id == "Acrobot-v1":
-        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(derive_seed(seed, "env"))))
-        env, starts = ACROBOT, dynamics.acrobot_initial_states(rng, episodes)
-    else:
+    env = COMPILED.get(env_id)
+    if env is None:
         raise ValueError(f"no random-agent reference for {env_id}")
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(derive_seed(seed, "env"))))
+    starts = env.starts(rng, episodes)
     lengths = np.zeros(episodes, dtype=np.int64)
     agent_rng = np.array([derive_seed(seed, "random-agent")], dtype=np.uint64)
-    _random_episodes(env, book_or_nips == "nips", starts, 3, max_episode_steps, agent_rng, lengths)
+    variant = env.variant({**env.kwargs, "book_or_nips": book_or_nips} if "book_or_nips" in env.kwargs else env.kwargs)
+    _random_episodes(env.code, variant, starts, 3, max_episode_steps, agent_rng, lengths)
     return lengths

@@ -1,0 +1,1 @@
+"""Environments: compiled Mountain Car and Acrobot dynamics, the gymnasium registry, the ALE and its avatar."""
