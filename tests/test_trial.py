@@ -138,7 +138,8 @@ def test_derive_seed_is_deterministic_and_separates_parts():
 def _trained_mountain_car_agent(epsilon: float):
     from agents.sarsa import SarsaAgent
     from envs import dynamics
-    from trials.loops import MOUNTAIN_CAR, run_episodes
+    from envs.dynamics import MOUNTAIN_CAR
+    from trials.loops import run_episodes
 
     spec, coder, hasher, _ = build(TrialConfig(hashing="tug_of_war", m=300, epsilon=epsilon))
     agent = SarsaAgent(3, hasher, coder.tilings, seed=1, alpha=0.1, gamma=1.0, lambda_=0.9, epsilon=epsilon,
