@@ -5,9 +5,9 @@ processes and drivers are stopped with real signals.  A test that needs a Ray of
 started with ``ray start``, or the driver's embedded Ray) runs it in a session of its own and, at
 the end, kills exactly the processes of that session, by PID.
 
-Most tests share the session's 2-CPU Ray (``ray_local``) and keep the trials few and short; the
-expensive part of a driver run is starting its actors (about 2 s each), so each test runs as few
-drivers as it can.
+Most tests share the session's 2-CPU Ray (``ray_local``) and keep the trials few and short.  The
+expensive part of a driver run is starting its actors (about 2 s of CPU each, for MLflow and the
+learner), so each test runs as few drivers as it can, and those of short trials use one actor.
 """
 
 from __future__ import annotations
@@ -230,7 +230,7 @@ def test_small_sweep_end_to_end_then_resume_runs_only_missing_failed_and_new_tri
 ):
     path = write_sweep(SMALL.format(name="e2e", trials=1))
     spec = load_spec(path)
-    stats = _run(spec, tracking_uri)
+    stats = _run(spec, tracking_uri, max_concurrent=1)
     assert stats.exit_code == 0
     assert (stats.completed + stats.diverged, stats.failed, stats.already_done) == (4, 0, 0)
 
@@ -261,7 +261,7 @@ def test_small_sweep_end_to_end_then_resume_runs_only_missing_failed_and_new_tri
     tr.client.set_terminated(by_key[keys[0]].info.run_id, "FAILED")
     tr.client.delete_run(by_key[keys[1]].info.run_id)
     grown = load_spec(write_sweep(SMALL.format(name="e2e", trials=2)))
-    again = _run(grown, tracking_uri)
+    again = _run(grown, tracking_uri, max_concurrent=1)
     assert again.exit_code == 0
     assert again.already_done == 2 and again.completed + again.diverged == 6
     _assert_exactly_once(tracking_uri, grown)
@@ -332,7 +332,7 @@ def test_failed_and_diverged_trials(ray_local, tracking_uri, tmp_path):
           - {env: {id: DriverOnlyMountainCar-v0}, alpha: 0.5}
         """
     )
-    stats = _run(spec, tracking_uri)
+    stats = _run(spec, tracking_uri, max_concurrent=1)
     assert stats.exit_code == 1
     assert (stats.completed, stats.diverged, stats.failed) == (1, 1, 1)
     tr = Tracking(tracking_uri)
@@ -347,7 +347,7 @@ def test_failed_and_diverged_trials(ray_local, tracking_uri, tmp_path):
         "env_id=MountainCar-v0,hashing=standard,m=50,alpha=0.5,trial=0": ("FINISHED", "completed"),
     }
     # Rerunning runs the failed trial again, and only that one.
-    again = _run(spec, tracking_uri)
+    again = _run(spec, tracking_uri, max_concurrent=1)
     assert (again.already_done, again.failed) == (2, 1)
     assert len(_trial_runs(tracking_uri, "faults")) == 4
 
@@ -365,7 +365,7 @@ def test_a_store_deleted_mid_sweep_fails_loudly(ray_local, tracking_uri, tmp_pat
             removed.append(True)
 
     out = io.StringIO()
-    stats = Driver(spec, tracking_uri, out=out, summary_out=out, on_tick=delete_store).run()
+    stats = Driver(spec, tracking_uri, out=out, summary_out=out, on_tick=delete_store, max_concurrent=1).run()
     assert removed
     assert stats.exit_code == 1
     assert "was deleted or replaced while the sweep ran" in (stats.store_error or "")
