@@ -492,24 +492,29 @@ class Driver:
             self._check_busy(exp)
             self._parent_id = tr.parent_run(exp, spec)
             self._heartbeat(force=True)
-        runs = tr.trial_runs(exp)  # again: until the claim, another driver may have been finishing
-        done = finished(runs)
-        for run in runs:
-            key = run.data.tags.get(TAG_KEY, "")
-            self._prior_runs[key] = self._prior_runs.get(key, 0) + 1
-        stale = tr.mark_lost(runs, "attempt lost: a previous sweep driver stopped before the trial finished")
         st.parent_run_id, st.experiment_id = self._parent_id, exp
-        todo = [t for t in spec.trials if t.key not in done]
-        st.already_done = len(spec.trials) - len(todo)
-        for t in spec.trials:
-            if t.key in done:
-                run = done[t.key]
-                outcome = run.data.tags.get("outcome", "completed")
-                st.records[t.key] = TrialRecord(t.key, outcome, run.info.run_id, metrics=dict(run.data.metrics))
+        runs = tr.trial_runs(exp)  # again: until the claim, another driver may have been finishing
+        stale = tr.mark_lost(runs, "attempt lost: a previous sweep driver stopped before the trial finished")
+        todo = self._take_stock(runs)
         self._print(
             f"sweep {spec.name}: {len(spec.trials)} trials, {st.already_done} already FINISHED, {len(todo)} to run"
             + (f" ({stale} stale runs marked FAILED)" if stale else "")
         )
+        return todo
+
+    def _take_stock(self, runs: list[Any]) -> list[Trial]:
+        """Record the trials that have a FINISHED run (skipped this time); return the others."""
+        st, done = self.stats, finished(runs)
+        for run in runs:
+            key = run.data.tags.get(TAG_KEY, "")
+            self._prior_runs[key] = self._prior_runs.get(key, 0) + 1
+        for t in self.spec.trials:
+            if t.key in done:
+                run = done[t.key]
+                outcome = run.data.tags.get("outcome", "completed")
+                st.records[t.key] = TrialRecord(t.key, outcome, run.info.run_id, metrics=dict(run.data.metrics))
+        todo = [t for t in self.spec.trials if t.key not in done]
+        st.already_done = len(self.spec.trials) - len(todo)
         return todo
 
     def _check_busy(self, experiment_id: str) -> None:
