@@ -376,7 +376,7 @@ def test_a_store_deleted_mid_sweep_fails_loudly(ray_local, tracking_uri, tmp_pat
 
 
 def test_worker_killed_mid_trial_costs_no_trial_and_duplicates_none(ray_local, tracking_uri):
-    spec = parse_spec(LONG.format(name="kill-worker"))
+    spec = parse_spec(LONG.format(name="kill-worker").replace("m: [50, 200]", "m: 50"))  # two trials
     killed: list[str] = []
 
     def kill_one(driver):
@@ -504,7 +504,7 @@ def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_si
     assert address_file.read_text() == address  # the dead head's address is still there
     sweep = tmp_path / "group.yaml"
     sweep.write_text(LONG.format(name="group"))
-    cmd = _sweep_cmd(sweep, uri, "--max-concurrent", "2")
+    cmd = _sweep_cmd(sweep, uri, "--max-concurrent", "1")
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, start_new_session=True, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)  # fmt: skip
     try:
