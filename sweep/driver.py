@@ -927,7 +927,7 @@ class Driver:
             cell_keys.setdefault(t.cell, []).append(t.key)
         src = shlex.quote(spec.source or spec.name)
         hints = [
-            f"browse:  {browse_hint(self.uri)}",
+            f"browse:  {browse_hint(self.uri, st.experiment_id)}",
             f"report:  sweep report {src} --tracking-uri {shlex.quote(self.uri)}",
         ]
         if st.interrupted or st.exit_code != 0:

@@ -56,6 +56,7 @@ __all__ = [
     "TrackingError",
     "resolve_tracking_uri",
     "browse_hint",
+    "experiment_url",
     "slug",
     "trial_params",
     "resume_conflicts",
@@ -170,11 +171,24 @@ def store_lock(db: Path) -> Iterator[None]:
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def browse_hint(uri: str) -> str:
+def experiment_url(server: str, experiment_id: str | None) -> str:
+    """The MLflow UI page of an experiment, on its runs table.
+
+    MLflow 3.18's UI picks an experiment's view from the URL's ``workflowType`` (or the browser's
+    stored choice, GenAI by default), not from the ``mlflow.experimentKind`` tag (measured in headless
+    Chromium, tests/test_browser.py), so the link names the training view.
+    """
+    base = server.rstrip("/")
+    page = f"/#/experiments/{experiment_id}" if experiment_id else "/#/experiments"
+    return f"{base}{page}?workflowType=machine_learning"
+
+
+def browse_hint(uri: str, experiment_id: str | None = None) -> str:
     """How a user browses the store: the command for a database, the address for a server."""
     if uri.startswith(("http://", "https://")):
-        return f"open {uri} in a browser"
-    return f"mlflow ui --backend-store-uri {uri}   (then open http://127.0.0.1:5000)"
+        return f"open {experiment_url(uri, experiment_id)}"
+    return (f"mlflow ui --backend-store-uri {uri}   "
+            f"(then open {experiment_url('http://127.0.0.1:5000', experiment_id)})")
 
 
 # -------------------------------------------------------------------------------------- retries

@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     bar = None if args.json else _Bar(sys.stderr)
     result = run_trial(config, progress=bar)
     if bar is not None:
-        bar.close()
+        bar.close(result.outcome, int(result.episode_returns.size))
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
@@ -130,12 +130,18 @@ class _Bar:
         self.t0 = time.perf_counter()
         self.tty = stream.isatty()
         self.last = 0.0
+        self.total = 0
+        self.steps = 0
+        # numba loads the learner from its cache; only the first run on a machine compiles it
+        self.stream.write("sweep trial: starting (the first run on a machine compiles the learner, ~30 s, once)\n")
+        self.stream.flush()
 
     def __call__(self, done: int, total: int, steps: int) -> None:
         now = time.perf_counter()
         if not self.tty and now - self.last < 5 and done < total:
             return
         self.last = now
+        self.total, self.steps = total, steps
         elapsed = now - self.t0
         rate = steps / elapsed if elapsed > 0 else 0.0
         eta = elapsed * (total - done) / done if done else float("nan")
@@ -144,7 +150,11 @@ class _Bar:
         self.stream.write(("\r" if self.tty else "") + line + ("" if self.tty else "\n"))
         self.stream.flush()
 
-    def close(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+    def close(self, outcome: str, episodes: int) -> None:
+        """The last line says how training ended, not an ETA for episodes that will never run."""
+        total = max(self.total, episodes)
+        filled = int(30 * episodes / max(total, 1))
+        ending = "diverged: learning stopped" if outcome == "diverged" else "trained"
+        line = f"[{'#' * filled}{'.' * (30 - filled)}] {episodes}/{total} episodes  {ending}"
+        self.stream.write(("\r\033[K" if self.tty else "") + line + "\n")
+        self.stream.flush()

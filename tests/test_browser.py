@@ -9,6 +9,7 @@ browser build of its own.  Skipped when either is missing.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -19,6 +20,8 @@ import urllib.request
 from pathlib import Path
 
 import pytest
+
+from sweep.tracking import experiment_url
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
@@ -78,12 +81,6 @@ def mlflow_server(tmp_path: Path):
             proc.wait()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured: MLflow 3.18's UI opens an experiment on the GenAI overview even with the tag "
-    "mlflow.experimentKind=custom_model_development; it chooses the view from the URL's workflowType "
-    "(machine_learning) or the browser's stored choice (mlflow.workflowType, default genai)",
-)
 def test_the_experiment_opens_on_the_runs_table_with_short_distinct_names(tmp_path, mlflow_server):
     sync = pytest.importorskip("playwright.sync_api")
     if not Path(CHROMIUM).exists():
@@ -105,16 +102,22 @@ def test_the_experiment_opens_on_the_runs_table_with_short_distinct_names(tmp_pa
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=flags, headless=True)
         try:
             page = browser.new_page()
-            page.goto(f"{url}/#/experiments/{exp.experiment_id}", wait_until="domcontentloaded")
+            # the link `sweep run` prints (sweep.tracking.experiment_url)
+            link = re.search(r"browse:\s+open (\S+)", p.stdout + p.stderr).group(1)
+            assert link == experiment_url(url, exp.experiment_id)
+            page.goto(link, wait_until="domcontentloaded")
             try:
-                for name in NAMES:
-                    page.get_by_text(name).first.wait_for(timeout=90_000)
+                # The runs table: child runs are nested under the parent row, collapsed, so the table
+                # shows the parent and the count (their short names are checked through the API in
+                # tests/test_tracking.py).
+                page.get_by_text("matching runs").first.wait_for(timeout=90_000)
             finally:  # what the page showed, for a failure's diagnosis
                 page.screenshot(path=str(tmp_path / "experiment.png"), full_page=True)
                 (tmp_path / "experiment.txt").write_text(page.inner_text("body"))
             text = page.inner_text("body")
         finally:
             browser.close()
-    # The training view, not the GenAI page that an experiment without a kind opens on.
+    # The training view's runs table, not the GenAI page ("Send your first trace").
     assert "Send your first trace" not in text
+    assert "Run Name" in text and f"{len(NAMES) + 1} matching runs" in text
     assert "env_id=MountainCar-v0" not in text  # run names no longer start with the constant key
