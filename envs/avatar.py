@@ -55,7 +55,7 @@ __all__ = [
 SCREEN_SHAPE = (210, 160)
 
 # ale_py.Action values (the full 18-action set): the probe pairs are opposite joystick moves.
-_NOOP, _FIRE, _UP, _RIGHT, _LEFT, _DOWN = range(6)
+_UP, _RIGHT, _LEFT, _DOWN = 2, 3, 4, 5  # the ALE's action codes
 PROBE_PAIRS = ((_LEFT, _RIGHT), (_UP, _DOWN))
 
 Box = tuple[int, int, int, int]  # rows [r0, r1), cols [c0, c1)

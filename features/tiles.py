@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-__all__ = ["TileCoder", "tile_ids", "state_action_ids", "displacements"]
+__all__ = ["TileCoder", "tile_ids", "displacements"]
 
 
 @nb.njit(cache=True)
@@ -83,11 +83,6 @@ def displacements(tilings: int, dims: int) -> tuple[int, ...]:
         if math.gcd(u, T) == 1 and all((u - v) % T for v in units):
             units.append(u)
     return tuple(units[d % len(units)] for d in range(int(dims)))
-
-
-def state_action_ids(state_ids: np.ndarray, action: int, n_actions: int) -> np.ndarray:
-    """Fold an action into state feature ids: ``id * n_actions + action``."""
-    return np.asarray(state_ids, dtype=np.int64) * n_actions + action
 
 
 @dataclass(frozen=True)

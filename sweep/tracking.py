@@ -291,7 +291,7 @@ def result_metrics(result: TrialResult) -> dict[str, float]:
         out["eval_length_mean"] = float(result.eval_lengths.mean())
     if result.diverged_episode is not None:
         out["diverged_episode"] = float(result.diverged_episode)
-    for k, v in getattr(result, "extra", {}).items():  # learner-specific numbers, e.g. Atari frames
+    for k, v in result.extra.items():  # learner-specific numbers, e.g. Atari frames
         if k not in out and isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v):
             out[k] = float(v)
     return out

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from features.tiles import TileCoder, displacements, state_action_ids
+from features.tiles import TileCoder, displacements
 
 
 def test_paper_index_spaces():
@@ -85,10 +85,6 @@ def test_displacements_are_odd_and_keep_the_paper_domains_asymmetric():
     assert u == (1, 5, 7, 11) and all(math.gcd(v, 48) == 1 for v in u)
     with pytest.raises(ValueError, match="tilings"):
         displacements(0, 2)
-
-
-def test_state_action_ids_fold_the_action():
-    assert state_action_ids(np.array([0, 5]), 2, 3).tolist() == [2, 17]
 
 
 @pytest.mark.parametrize(
