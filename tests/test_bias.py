@@ -99,19 +99,23 @@ def test_cli_writes_csv_and_figure(tmp_path):
     assert summary["layout"] == "shared" and summary["weights"] == 100  # the default: one table of m
 
 
-def _bias_cli(tmp_path, name, *extra):
+def _bias_cli(tmp_path, capsys, name, *extra):
+    """``sweep bias`` through the CLI's own entry point, in this process (the interpreter start-up and
+    imports of a subprocess would cost more than the command; its exit codes are tested below)."""
+    from sweep.cli import main
+
     out = tmp_path / name
-    p = subprocess.run([sys.executable, "-m", "sweep.cli", "bias", "--hash-functions", "200", "--steps", "300",
-                        "--out", str(out), *extra], capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, p.stderr
-    return json.loads(p.stdout.strip().splitlines()[-1]), pd.read_csv(out / "bias.csv")
+    capsys.readouterr()
+    assert main(["bias", "--hash-functions", "200", "--steps", "300", "--out", str(out), *extra]) == 0
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1]), pd.read_csv(out / "bias.csv")
 
 
-def test_replay_alpha_replays_the_same_trajectory_at_another_step_size(tmp_path):
-    base, base_csv = _bias_cli(tmp_path, "base")
-    same, same_csv = _bias_cli(tmp_path, "same", "--replay-alpha", "0.01")
+def test_replay_alpha_replays_the_same_trajectory_at_another_step_size(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)  # log nothing
+    base, base_csv = _bias_cli(tmp_path, capsys, "base")
+    same, same_csv = _bias_cli(tmp_path, capsys, "same", "--replay-alpha", "0.01")
     pd.testing.assert_frame_equal(base_csv, same_csv)  # --replay-alpha = --alpha changes nothing
-    other, _ = _bias_cli(tmp_path, "other", "--replay-alpha", "0.1")
+    other, _ = _bias_cli(tmp_path, capsys, "other", "--replay-alpha", "0.1")
     # the trajectory is the one generated at alpha = 0.01, not a new one generated at 0.1
     traj = generate_trajectory("MountainCar-v0", 300, alpha=0.01, epsilon=0.1, seed=0)
     assert other["final_full_value"] == pytest.approx(full_vector_values(traj, 0.1, 1.0, False)[-1], abs=1e-12)
