@@ -137,7 +137,8 @@ def test_ray_chunks_give_the_same_sums_as_local_chunks(ray_local, mountain_car_t
 
     traj = mountain_car_trajectory
     q = full_vector_values(traj, 0.01, 1.0)
-    args = argparse.Namespace(hash_functions=25_000, m=100, alpha=0.01, gamma=1.0, seed=0, layout="per_action",
+    # two chunks (10,000 and a short one of 5,000; CHUNK = 10,000), one per CPU of the session Ray
+    args = argparse.Namespace(hash_functions=15_000, m=100, alpha=0.01, gamma=1.0, seed=0, layout="per_action",
                               address=None)
     local = compute(traj, q, args)
     args.address = "auto"  # already connected: the session's local Ray
