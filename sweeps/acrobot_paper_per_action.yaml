@@ -1,5 +1,5 @@
 # Figure 2 (right), the paper's protocol (Sec. 4.2.1): Acrobot with the book's dynamics (book_or_nips:
-# book; Sutton confirmed the 1996 results used the book's equations, see agents/envs.py), 48 tilings of
+# book; Sutton confirmed the 1996 results used the book's equations, see envs/registry.py), 48 tilings of
 # 6x6x6x6 over (theta1, theta2, dtheta1, dtheta2), gamma = 1, lambda = 0.9, epsilon = 0, alpha swept (and
 # divided by the 48 tilings), m log-spaced over [100, 2000], 100 trials of 10,000 episodes (5,000-step
 # cap), then 500 evaluation episodes with alpha = 0.

@@ -1,6 +1,6 @@
 # Figure 2 (right), quick: the grid of acrobot_paper.yaml with 10 trials of 1,000 episodes
 # (instead of 100 of 10,000) and 100 evaluation episodes (instead of 500).
-# Acrobot with the book's dynamics (book_or_nips: book; see agents/envs.py for why), 48 tilings of
+# Acrobot with the book's dynamics (book_or_nips: book; see envs/registry.py for why), 48 tilings of
 # 6x6x6x6, gamma = 1, lambda = 0.9, epsilon = 0, alpha swept (and divided by the 48 tilings), m
 # log-spaced over [100, 2000], 5,000-step episode cap.
 #

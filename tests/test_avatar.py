@@ -1,4 +1,4 @@
-"""Tests of contingency-aware avatar location (agents/avatar.py)."""
+"""Tests of contingency-aware avatar location (envs/avatar.py)."""
 
 from __future__ import annotations
 
