@@ -166,44 +166,11 @@ def rand_below(rng, n):
 
 
 @nb.njit(cache=True, inline="always")
-def hash_tabulated(s, tab_b, tab_s, ids, k, idx, sgn):
-    """``hash_into`` for a tabulated feature space: h and xi are read from ``tab_b``/``tab_s``.
-
-    Its own kernel, because the arithmetic hash's code beside it slows this loop by a third (measured).
-    """
-    n_actions = s.n_actions
-    if not s.shared:
-        for j in range(k):
-            row = tab_b[ids[j]] * n_actions
-            x = tab_s[ids[j]]
-            for a in range(n_actions):
-                idx[a * k + j] = row + a
-                sgn[a * k + j] = x
-    else:
-        for a in range(n_actions):
-            for j in range(k):
-                key = ids[j] * n_actions + a
-                idx[a * k + j] = tab_b[key]
-                sgn[a * k + j] = tab_s[key]
-
-
-@nb.njit(cache=True)
-def hash_computed(s, params, ids, k, idx, sgn):
-    """``hash_into`` with h and xi computed (a feature space too large to tabulate)."""
-    n_actions = s.n_actions
-    if not s.shared:
-        for j in range(k):
-            row = bucket(s.method, params, s.m, ids[j]) * n_actions
-            x = sign(s.method, params, ids[j])
-            for a in range(n_actions):
-                idx[a * k + j] = row + a
-                sgn[a * k + j] = x
-    else:
-        for a in range(n_actions):
-            for j in range(k):
-                key = ids[j] * n_actions + a
-                idx[a * k + j] = bucket(s.method, params, s.m, key)
-                sgn[a * k + j] = sign(s.method, params, key)
+def _bucket_sign(s, params, tab_b, tab_s, key):
+    """h(key) and xi(key): from the tables when the feature space was tabulated, else computed."""
+    if tab_b.shape[0] > 0:
+        return tab_b[key], tab_s[key]
+    return bucket(s.method, params, s.m, key), sign(s.method, params, key)
 
 
 @nb.njit(cache=True, inline="always")
@@ -215,10 +182,18 @@ def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
     new array whose reference count numba maintains at every step.  Non-empty tables ``tab_b``/``tab_s``
     hold h and xi of every key of a small feature space, computed once per trial (``tabulate``).
     """
-    if tab_b.shape[0] > 0:
-        hash_tabulated(s, tab_b, tab_s, ids, k, idx, sgn)
+    n_actions = s.n_actions
+    if not s.shared:
+        for j in range(k):
+            b, x = _bucket_sign(s, params, tab_b, tab_s, ids[j])
+            row = b * n_actions
+            for a in range(n_actions):
+                idx[a * k + j] = row + a
+                sgn[a * k + j] = x
     else:
-        hash_computed(s, params, ids, k, idx, sgn)  # a plain call: its code stays out of the hot loop
+        for a in range(n_actions):
+            for j in range(k):
+                idx[a * k + j], sgn[a * k + j] = _bucket_sign(s, params, tab_b, tab_s, ids[j] * n_actions + a)
 
 
 @nb.njit(cache=True, inline="always")
@@ -489,27 +464,38 @@ def hash_features(agent, hsh, ids, k, idx, sgn):
     hash_into(agent.settings, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
 
 
+@nb.njit(cache=True, inline="always")
+def sarsa_begin(b, tr, tg, lv, sl, ci, cs, v, s, params, tab_b, tab_s, ids, k, idx, sgn, q, rng):
+    """``begin_episode`` over the unpacked state (the compiled loop calls this form)."""
+    clear_traces(b, tr, tg, lv, sl, v)  # a cut (not terminal) episode leaves traces behind
+    hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
+    a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
+    make_current(ci, cs, v, idx, sgn, a * k, k, k, a, q[a])
+    return a
+
+
+@nb.njit(cache=True, inline="always")
+def sarsa_act(b, tr, tg, lv, sl, ci, cs, v, s, params, tab_b, tab_s, reward, ids, k, idx, sgn, q, rng):
+    """``step`` over the unpacked state (the compiled loop calls this form)."""
+    hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
+    a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
+    q[a] = sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, reward, idx, sgn, a * k, k, k, a, q[a])
+    return a
+
+
 @nb.njit(cache=True)
 def begin_episode(agent, hsh, ids, k, idx, sgn, q, rng):
     """Start an episode at state features ``ids[:k]``: clear traces, pick a_0; returns a_0."""
-    b, tr, tg, lv, sl, v, s = agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.status[0], \
-        agent.settings
-    clear_traces(b, tr, tg, lv, sl, v)  # a cut (not terminal) episode leaves traces behind
-    hash_into(s, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
-    a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
-    make_current(agent.cur_idx, agent.cur_sgn, v, idx, sgn, a * k, k, k, a, q[a])
-    return a
+    return sarsa_begin(agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn,
+                       agent.status[0], agent.settings, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn, q, rng)
 
 
 @nb.njit(cache=True)
 def step(agent, hsh, reward, ids, k, idx, sgn, q, rng):
     """Observe r_t and the non-terminal s_{t+1} (features ``ids[:k]``): choose a_{t+1}, learn; returns it."""
-    b, tr, tg, v, s = agent.base, agent.trace, agent.trace_g, agent.status[0], agent.settings
-    hash_into(s, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
-    a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
-    q[a] = sarsa_step(b, tr, tg, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn, v, s, reward, idx, sgn, a * k,
-                      k, k, a, q[a])
-    return a
+    return sarsa_act(agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.cur_idx, agent.cur_sgn,
+                     agent.status[0], agent.settings, hsh.params, hsh.buckets, hsh.signs, reward, ids, k, idx, sgn, q,
+                     rng)
 
 
 def make_agent_state(

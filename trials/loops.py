@@ -17,7 +17,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from agents.sarsa import clear_traces, greedy, hash_into, make_current, sarsa_end, sarsa_step
+from agents.sarsa import sarsa_act, sarsa_begin, sarsa_end
 from envs import dynamics
 from features.tiles import tile_ids
 
@@ -75,13 +75,9 @@ def run_episodes(
         state[:] = starts[ep]
         draws_before = rng[0]
         learning_before = v.learning
-        # begin_episode, written out over the unpacked state
-        clear_traces(b, tr, tg, lv, sl, v)
         dynamics.observe(env, state, obs, True)
         tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
-        hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
-        a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
-        make_current(ci, cs, v, idx, sgn, a * k, k, k, a, q[a])
+        a = sarsa_begin(b, tr, tg, lv, sl, ci, cs, v, s, params, tab_b, tab_s, ids, k, idx, sgn, q, rng)
         ret = 0.0
         t = 0
         cut = False  # stopped by the step budget: not a finished episode
@@ -94,10 +90,7 @@ def run_episodes(
                 break
             dynamics.observe(env, state, obs, False)
             tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
-            # step, written out over the unpacked state
-            hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
-            a = greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
-            q[a] = sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, r, idx, sgn, a * k, k, k, a, q[a])
+            a = sarsa_act(b, tr, tg, lv, sl, ci, cs, v, s, params, tab_b, tab_s, r, ids, k, idx, sgn, q, rng)
             if t >= max_episode_steps or v.diverged:
                 break
             if 0 <= step_budget <= total + t:
