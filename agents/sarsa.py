@@ -166,11 +166,28 @@ def rand_below(rng, n):
 
 
 @nb.njit(cache=True, inline="always")
-def _bucket_sign(s, params, tab_b, tab_s, key):
+def _bucket_sign(tabulated, s, params, tab_b, tab_s, key):
     """h(key) and xi(key): from the tables when the feature space was tabulated, else computed."""
-    if tab_b.shape[0] > 0:
+    if tabulated:
         return tab_b[key], tab_s[key]
     return bucket(s.method, params, s.m, key), sign(s.method, params, key)
+
+
+@nb.njit(cache=True, inline="always")
+def _fill(tabulated, s, params, tab_b, tab_s, ids, k, idx, sgn):
+    n_actions = s.n_actions
+    if not s.shared:
+        for j in range(k):
+            b, x = _bucket_sign(tabulated, s, params, tab_b, tab_s, ids[j])
+            row = b * n_actions
+            for a in range(n_actions):
+                idx[a * k + j] = row + a
+                sgn[a * k + j] = x
+    else:
+        for a in range(n_actions):
+            for j in range(k):
+                idx[a * k + j], sgn[a * k + j] = _bucket_sign(tabulated, s, params, tab_b, tab_s,
+                                                              ids[j] * n_actions + a)
 
 
 @nb.njit(cache=True, inline="always")
@@ -182,18 +199,12 @@ def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
     new array whose reference count numba maintains at every step.  Non-empty tables ``tab_b``/``tab_s``
     hold h and xi of every key of a small feature space, computed once per trial (``tabulate``).
     """
-    n_actions = s.n_actions
-    if not s.shared:
-        for j in range(k):
-            b, x = _bucket_sign(s, params, tab_b, tab_s, ids[j])
-            row = b * n_actions
-            for a in range(n_actions):
-                idx[a * k + j] = row + a
-                sgn[a * k + j] = x
+    # The table test is taken once, outside the loops (a constant inside each inlined copy): tested per
+    # key, the mere presence of the computed hash in the loop made a per_action step 1.6-1.8x slower.
+    if tab_b.shape[0] > 0:
+        _fill(True, s, params, tab_b, tab_s, ids, k, idx, sgn)
     else:
-        for a in range(n_actions):
-            for j in range(k):
-                idx[a * k + j], sgn[a * k + j] = _bucket_sign(s, params, tab_b, tab_s, ids[j] * n_actions + a)
+        _fill(False, s, params, tab_b, tab_s, ids, k, idx, sgn)
 
 
 @nb.njit(cache=True, inline="always")

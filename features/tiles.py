@@ -49,23 +49,28 @@ def tile_ids(x, low, high, inv_width, offsets, strides, bins, out):
       out: int64[tilings] destination.
     """
     n_tilings = offsets.shape[0]
-    d = x.shape[0]
     per_tiling = strides[0] * bins[0]
     for t in range(n_tilings):
-        idx = t * per_tiling
-        for k in range(d):
-            v = x[k]
-            if v < low[k]:
-                v = low[k]
-            elif v > high[k]:
-                v = high[k]
-            c = np.int64(np.floor((v - low[k]) * inv_width[k] + offsets[t, k]))
-            if c >= bins[k]:
-                c = bins[k] - 1
+        out[t] = t * per_tiling
+    # Dimension by dimension, so that the clipped and scaled coordinate is computed once for all
+    # tilings (the same operations in the same order as per tiling, so the same ids).
+    for k in range(x.shape[0]):
+        v = x[k]
+        if v < low[k]:
+            v = low[k]
+        elif v > high[k]:
+            v = high[k]
+        scaled = (v - low[k]) * inv_width[k]
+        top = bins[k] - 1
+        stride = strides[k]
+        for t in range(n_tilings):
+            # scaled >= 0 and offsets >= 0, so truncation is the floor (and NaN maps alike)
+            c = np.int64(scaled + offsets[t, k])
+            if c > top:
+                c = top
             elif c < 0:
                 c = 0
-            idx += c * strides[k]
-        out[t] = idx
+            out[t] += c * stride
 
 
 def displacements(tilings: int, dims: int) -> tuple[int, ...]:
