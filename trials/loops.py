@@ -17,6 +17,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from agents.borrow import borrow
 from agents.sarsa import sarsa_act, sarsa_begin, sarsa_end
 from envs import dynamics
 from features.tiles import tile_ids
@@ -54,19 +55,33 @@ def run_episodes(
       returns, lengths: float64[n] / int64[n] outputs.
     """
     low, high, inv_width, offsets, strides, bins = tiles
-    # The state's arrays, unpacked once: the per-step kernels take them one by one (see agents.sarsa).
-    b, tr, tg, lv, sl, ci, cs = agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.cur_idx, \
-        agent.cur_sgn
-    v, s = agent.status[0], agent.settings
-    params, tab_b, tab_s = hsh.params, hsh.buckets, hsh.signs
     k = offsets.shape[0]
-    n_actions = s.n_actions
+    n_actions = agent.settings.n_actions
+    # Scratch arrays, owned here for the whole call, so that the loop may borrow them.
     obs = np.zeros(low.shape[0], dtype=np.float64)
     ids = np.zeros(k, dtype=np.int64)
     idx = np.zeros(n_actions * k, dtype=np.int64)
     sgn = np.zeros(n_actions * k, dtype=np.float64)
     q = np.zeros(n_actions, dtype=np.float64)
     state = np.zeros(starts.shape[1], dtype=np.float64)
+    return _loop(env, variant, starts, max_episode_steps, step_budget, agent.base, agent.trace, agent.trace_g,
+                 agent.live, agent.slot, agent.cur_idx, agent.cur_sgn, agent.status, agent.settings, hsh.params,
+                 hsh.buckets, hsh.signs, low, high, inv_width, offsets, strides, bins, rng, returns, lengths, obs, ids,
+                 idx, sgn, q, state)
+
+
+@nb.njit(cache=True)
+def _loop(env, variant, starts, max_episode_steps, step_budget, b, tr, tg, lv, sl, ci, cs, status, s, params, tab_b,
+          tab_s, low, high, inv_width, offsets, strides, bins, rng, returns, lengths, obs, ids, idx, sgn, q, state):
+    """``run_episodes`` over the unpacked state, every array borrowed (``agents.borrow``): its caller owns them."""
+    b, tr, tg, lv, sl, ci, cs = borrow(b), borrow(tr), borrow(tg), borrow(lv), borrow(sl), borrow(ci), borrow(cs)
+    params, tab_b, tab_s = borrow(params), borrow(tab_b), borrow(tab_s)
+    low, high, inv_width, offsets, strides, bins = \
+        borrow(low), borrow(high), borrow(inv_width), borrow(offsets), borrow(strides), borrow(bins)
+    starts, rng, returns, lengths = borrow(starts), borrow(rng), borrow(returns), borrow(lengths)
+    obs, ids, idx, sgn, q, state = borrow(obs), borrow(ids), borrow(idx), borrow(sgn), borrow(q), borrow(state)
+    v = status[0]
+    k = offsets.shape[0]
     n = starts.shape[0]
     total = 0
     copied = 0
