@@ -179,10 +179,13 @@ def _fill(tabulated, s, params, tab_b, tab_s, ids, k, idx, sgn):
     if not s.shared:
         for j in range(k):
             b, x = _bucket_sign(tabulated, s, params, tab_b, tab_s, ids[j])
-            row = b * n_actions
-            for a in range(n_actions):
-                idx[a * k + j] = row + a
-                sgn[a * k + j] = x
+            idx[j] = b * n_actions
+            sgn[j] = x
+        # then action by action: contiguous runs, which the compiler vectorises
+        for a in range(1, n_actions):
+            for j in range(k):
+                idx[a * k + j] = idx[j] + a
+                sgn[a * k + j] = sgn[j]
     else:
         for a in range(n_actions):
             for j in range(k):
@@ -243,9 +246,24 @@ def epsilon_greedy(q, n_actions, epsilon, rng):
 def greedy(b, tr, tg, v, s, idx, sgn, k, rng, q):
     """Q(s, .) of the hashed features idx/sgn[a * k + j] into q, and the epsilon-greedy action."""
     g = v.g
-    for a in range(s.n_actions):
+    n_actions = s.n_actions
+    a = 0
+    # Three actions at a time: each sum keeps its own order (so the same bits as q_of), and the three
+    # independent chains of additions overlap instead of waiting on one another.
+    while a + 3 <= n_actions:
+        q0, q1, q2 = 0.0, 0.0, 0.0
+        o0, o1, o2 = a * k, (a + 1) * k, (a + 2) * k
+        for j in range(k):
+            i0, i1, i2 = idx[o0 + j], idx[o1 + j], idx[o2 + j]
+            q0 += sgn[o0 + j] * (b[i0] + tr[i0] * g - tg[i0])
+            q1 += sgn[o1 + j] * (b[i1] + tr[i1] * g - tg[i1])
+            q2 += sgn[o2 + j] * (b[i2] + tr[i2] * g - tg[i2])
+        q[a], q[a + 1], q[a + 2] = q0, q1, q2
+        a += 3
+    while a < n_actions:
         q[a] = q_of(b, tr, tg, g, idx, sgn, a * k, k)
-    return epsilon_greedy(q, s.n_actions, s.epsilon, rng)
+        a += 1
+    return epsilon_greedy(q, n_actions, s.epsilon, rng)
 
 
 @nb.njit(cache=True, inline="always")

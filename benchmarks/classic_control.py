@@ -31,6 +31,7 @@ import time
 import numba as nb
 import numpy as np
 
+from agents.borrow import borrow
 from agents.sarsa import SarsaAgent, greedy, hash_into, sarsa_step
 from benchmarks.minimal_kernel import minimal_sarsa
 from benchmarks.pure_python import PurePythonSarsa
@@ -90,16 +91,28 @@ def _python_rate(hashing: str, seconds: float) -> float:
 def _stage(level, env, start, n_steps, agent, hsh, tiles, rng):
     """``level`` 1..5 of STAGES for ``n_steps`` steps along a fixed policy; returns a checksum."""
     low, high, inv_width, offsets, strides, bins = tiles
-    b, tr, tg, lv, sl, ci, cs = agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.cur_idx, \
-        agent.cur_sgn
-    v, s = agent.status[0], agent.settings
     k = offsets.shape[0]
-    obs = np.zeros(low.shape[0])
-    ids = np.zeros(k, np.int64)
-    idx = np.zeros(s.n_actions * k, np.int64)
-    sgn = np.zeros(s.n_actions * k)
-    q = np.zeros(s.n_actions)
-    state = start.copy()
+    n_actions = agent.settings.n_actions
+    # scratch owned here, borrowed by the loop, as in trials.loops
+    return _stage_loop(level, env, start.copy(), n_steps, agent.base, agent.trace, agent.trace_g, agent.live,
+                       agent.slot, agent.cur_idx, agent.cur_sgn, agent.status, agent.settings, hsh.params, hsh.buckets,
+                       hsh.signs, low, high, inv_width, offsets, strides, bins, rng, np.zeros(low.shape[0]),
+                       np.zeros(k, np.int64), np.zeros(n_actions * k, np.int64), np.zeros(n_actions * k),
+                       np.zeros(n_actions))
+
+
+@nb.njit(cache=True)
+def _stage_loop(level, env, state, n_steps, b, tr, tg, lv, sl, ci, cs, status, s, params, tab_b, tab_s, low, high,
+                inv_width, offsets, strides, bins, rng, obs, ids, idx, sgn, q):
+    b, tr, tg, lv, sl, ci, cs = borrow(b), borrow(tr), borrow(tg), borrow(lv), borrow(sl), borrow(ci), borrow(cs)
+    params, tab_b, tab_s = borrow(params), borrow(tab_b), borrow(tab_s)
+    low, high, inv_width, offsets, strides, bins = \
+        borrow(low), borrow(high), borrow(inv_width), borrow(offsets), borrow(strides), borrow(bins)
+    state, rng, obs, ids, idx, sgn, q = borrow(state), borrow(rng), borrow(obs), borrow(ids), borrow(idx), \
+        borrow(sgn), borrow(q)
+    v = status[0]
+    k = offsets.shape[0]
+    start = state.copy()
     check = 0
     t = 0
     for i in range(n_steps):
@@ -121,7 +134,7 @@ def _stage(level, env, start, n_steps, agent, hsh, tiles, rng):
             tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
             check += ids[0]
         if level >= 3:
-            hash_into(s, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
+            hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
         if level >= 4:
             check += greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
         if level >= 5:
