@@ -91,7 +91,7 @@ def _python_rate(hashing: str, seconds: float) -> float:
 def _stage(level, env, start, n_steps, agent, hsh, tiles, rng):
     """``level`` 1..5 of STAGES for ``n_steps`` steps along a fixed policy; returns a checksum."""
     low, high, inv_width, offsets, strides, bins = tiles
-    k = offsets.shape[0]
+    k = offsets.shape[1]
     n_actions = agent.settings.n_actions
     # scratch owned here, borrowed by the loop, as in trials.loops
     return _stage_loop(level, env, start.copy(), n_steps, agent.base, agent.trace, agent.trace_g, agent.live,
@@ -111,7 +111,7 @@ def _stage_loop(level, env, state, n_steps, b, tr, tg, lv, sl, ci, cs, status, s
     state, rng, obs, ids, idx, sgn, q = borrow(state), borrow(rng), borrow(obs), borrow(ids), borrow(idx), \
         borrow(sgn), borrow(q)
     v = status[0]
-    k = offsets.shape[0]
+    k = offsets.shape[1]
     start = state.copy()
     check = 0
     t = 0

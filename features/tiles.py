@@ -43,12 +43,13 @@ def tile_ids(x, low, high, inv_width, offsets, strides, bins, out):
     Args:
       x: float64[d] observation.
       low, high, inv_width: float64[d] box bounds and reciprocal tile widths.
-      offsets: float64[tilings, d] displacement of each tiling, in tile widths.
+      offsets: float64[d, tilings] displacement of each tiling, in tile widths, dimension by dimension
+        (``TileCoder.offsets`` transposed: contiguous along the tilings, the loop the compiler vectorises).
       strides: int64[d] C-order strides of one tiling's grid.
       bins: int64[d] tiles per dimension.
       out: int64[tilings] destination.
     """
-    n_tilings = offsets.shape[0]
+    n_tilings = offsets.shape[1]
     per_tiling = strides[0] * bins[0]
     for t in range(n_tilings):
         out[t] = t * per_tiling
@@ -65,7 +66,7 @@ def tile_ids(x, low, high, inv_width, offsets, strides, bins, out):
         stride = strides[k]
         for t in range(n_tilings):
             # scaled >= 0 and offsets >= 0, so truncation is the floor (and NaN maps alike)
-            c = np.int64(scaled + offsets[t, k])
+            c = np.int64(scaled + offsets[k, t])
             if c > top:
                 c = top
             elif c < 0:
@@ -136,6 +137,7 @@ class TileCoder:
             "high": high_a,
             "inv_width": (bins_a - 1) / (high_a - low_a),
             "offsets": np.ascontiguousarray(offsets, dtype=np.float64),
+            "offsets_by_dim": np.ascontiguousarray(offsets.T, dtype=np.float64),
             "strides": strides,
             "bins": bins_a,
         }
@@ -151,10 +153,15 @@ class TileCoder:
         return self.tilings * int(np.prod(self.bins))
 
     @property
+    def offsets(self) -> np.ndarray:
+        """float64[tilings, d]: each tiling's displacement, in tile widths."""
+        return self._arrays["offsets"]
+
+    @property
     def kernel_args(self) -> tuple[np.ndarray, ...]:
-        """(low, high, inv_width, offsets, strides, bins), the arrays ``tile_ids`` takes."""
+        """(low, high, inv_width, offsets[d, tilings], strides, bins), the arrays ``tile_ids`` takes."""
         a = self._arrays
-        return a["low"], a["high"], a["inv_width"], a["offsets"], a["strides"], a["bins"]
+        return a["low"], a["high"], a["inv_width"], a["offsets_by_dim"], a["strides"], a["bins"]
 
     def ids(self, x) -> np.ndarray:
         """Active feature ids (one per tiling) of one observation."""

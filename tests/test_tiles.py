@@ -59,7 +59,7 @@ def test_shared_tiles_fall_linearly_with_distance_in_one_dimension():
 
 def test_offsets_are_asymmetric_across_dimensions():
     coder = TileCoder([0.0, 0.0], [1.0, 1.0], 10, 9)
-    offsets = coder.kernel_args[3]
+    offsets = coder.offsets
     assert offsets.shape == (10, 2)
     assert not np.allclose(offsets[:, 0], offsets[:, 1])
     assert sorted(np.round(offsets[:, 1] * 10).astype(int)) == list(range(10))
@@ -70,7 +70,7 @@ def test_every_dimension_gets_all_tilings_distinct_offsets_for_any_tiling_count(
     """For T = 1..128 each dimension's offsets are exactly {0, 1/T, ..., (T-1)/T}, and no two dimensions
     move together unless T has fewer units than there are dimensions."""
     for T in range(1, 129):
-        offsets = TileCoder(np.zeros(dims), np.ones(dims), T, 3).kernel_args[3]
+        offsets = TileCoder(np.zeros(dims), np.ones(dims), T, 3).offsets
         for d in range(dims):
             assert sorted(np.rint(offsets[:, d] * T).astype(int).tolist()) == list(range(T)), (T, d)
         n_units = sum(math.gcd(r, T) == 1 for r in range(T)) if T > 1 else 1

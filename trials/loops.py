@@ -55,7 +55,7 @@ def run_episodes(
       returns, lengths: float64[n] / int64[n] outputs.
     """
     low, high, inv_width, offsets, strides, bins = tiles
-    k = offsets.shape[0]
+    k = offsets.shape[1]
     n_actions = agent.settings.n_actions
     # Scratch arrays, owned here for the whole call, so that the loop may borrow them.
     obs = np.zeros(low.shape[0], dtype=np.float64)
@@ -81,7 +81,7 @@ def _loop(env, variant, starts, max_episode_steps, step_budget, b, tr, tg, lv, s
     starts, rng, returns, lengths = borrow(starts), borrow(rng), borrow(returns), borrow(lengths)
     obs, ids, idx, sgn, q, state = borrow(obs), borrow(ids), borrow(idx), borrow(sgn), borrow(q), borrow(state)
     v = status[0]
-    k = offsets.shape[0]
+    k = offsets.shape[1]
     n = starts.shape[0]
     total = 0
     copied = 0
