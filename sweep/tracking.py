@@ -36,6 +36,7 @@ import os
 import random
 import re
 import socket
+import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator
@@ -571,9 +572,10 @@ class Tracking:
             steps.append(len(returns) - 1)
         metrics += [Metric("episode_return", float(returns[i]), ts, i) for i in steps]
         metrics += [Metric("episode_length", float(lengths[i]), ts, i) for i in steps]
-        self._call("log_text", run_id, curve_csv(result), "curve.csv")
-        self._call("log_dict", run_id, config_document(spec_name, trial, feature_kind, attempt), "config.json")
+        files = {"curve.csv": curve_csv(result),
+                 "config.json": json.dumps(config_document(spec_name, trial, feature_kind, attempt), indent=2)}
         chunks = list(_chunks(metrics, _MAX_METRICS))
+        self.log_files(run_id, files)
         for i, chunk in enumerate(chunks):
             tags = [RunTag(TAG_OUTCOME, result.outcome)] if i == len(chunks) - 1 else []
             self._call("log_batch", run_id, metrics=chunk, tags=tags)
@@ -589,12 +591,20 @@ class Tracking:
     ) -> str:
         """Record a trial that raised: FAILED, with its traceback."""
         tb = "".join(traceback.format_exception(err))
-        self._call("log_text", run_id, tb, "traceback.txt")
-        self._call("log_dict", run_id, config_document(spec_name, trial, feature_kind, attempt), "config.json")
+        self.log_files(run_id, {"traceback.txt": tb,
+                                "config.json": json.dumps(config_document(spec_name, trial, feature_kind, attempt),
+                                                          indent=2)})
         message = f"{type(err).__name__}: {err}"
         self._call("log_batch", run_id, tags=[RunTag(TAG_OUTCOME, "failed"), RunTag(TAG_ERROR, message[:_MAX_TAG])])
         self._call("set_terminated", run_id, "FAILED")
         return message
+
+    def log_files(self, run_id: str, files: dict[str, str]) -> None:
+        """Text artifacts at the run's root, in one request: each ``log_text`` looks the run up again."""
+        with tempfile.TemporaryDirectory(prefix="sweep-artifacts-") as tmp:
+            for name, text in files.items():
+                Path(tmp, name).write_text(text, encoding="utf-8")
+            self._call("log_artifacts", run_id, tmp)
 
     def status(self, run_id: str) -> str:
         return self._call("get_run", run_id).info.status

@@ -58,8 +58,9 @@ eval_episodes: 3
 trials: {trials}
 """
 
-# alpha = 0: nothing is learned, so every episode runs to the 5,000-step cap and each trial takes
-# ~2 s, long enough to be stopped part-way, with numbers that do not depend on the learner's tuning.
+# alpha = 0: nothing is learned, so every episode runs to the 5,000-step cap: 7.5M agent steps, about
+# 1.5 s a trial at 5M steps/s, several of the driver's 0.5 s status polls, long enough to be stopped
+# part-way, with numbers that do not depend on the learner's tuning.
 LONG = """\
 name: {name}
 seed: 11
@@ -68,7 +69,7 @@ features: {{kind: tiles, tilings: 10, bins: 9}}
 hashing: [standard, tug_of_war]
 m: [50, 200]
 alpha: 0.0
-episodes: 400
+episodes: 1500
 eval_episodes: 2
 trials: 1
 max_retries: 2
