@@ -566,6 +566,10 @@ class Driver:
         """Run the trials on Ray; returns the parent run's status (KILLED when interrupted)."""
         if not todo:
             return "FINISHED"
+        # Trial 0 of every grid cell, then trial 1 of every cell, ...: a sweep stopped part-way (or
+        # read while it runs) then holds every cell at about the same number of trials, a whole
+        # figure at lower precision, instead of some cells complete and others empty.
+        todo = sorted(todo, key=lambda t: t.index)  # stable: file order within each round
         self._queue.extend((t, self._prior_runs.get(t.key, 0) + 1, False) for t in todo)
         try:
             self._connect()

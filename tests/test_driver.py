@@ -269,6 +269,12 @@ def test_small_sweep_end_to_end_then_resume_runs_only_missing_failed_and_new_tri
     after = _trial_runs(tracking_uri, "e2e")
     assert by_key[keys[2]].info.run_id in {r.info.run_id for r in after}
     assert len(after) == 9  # the FAILED run stays, as the record of that attempt
+    # Round by round: trial 0 of every cell that lacks it, then trial 1 of every cell, in file order.
+    first = {r.info.run_id for r in runs}
+    ran = sorted((r for r in after if r.info.run_id not in first), key=lambda r: r.info.start_time)
+    todo = [t for t in grown.trials if t.key in keys[:2] or t.index == 1]
+    assert [r.data.tags[TAG_KEY] for r in ran] == [t.key for t in sorted(todo, key=lambda t: t.index)]
+    assert [t.index for t in sorted(todo, key=lambda t: t.index)] == [0, 0, 1, 1, 1, 1]
     assert len({r.data.params["seed"] for r in after if r.info.status == "FINISHED"}) == 8
 
     # A complete sweep run again starts nothing and creates no run.
