@@ -134,7 +134,9 @@ class Hashing(NamedTuple):
 # function, and inside a loop that costs more than the arithmetic (measured: 1.6 us of a 2 us step).
 # So the kernels that run per step take the state's arrays one by one (``b, tr, tg, lv, sl, ci, cs``:
 # base, trace, trace_g, live, slot, cur_idx, cur_sgn), its status record ``v`` and its settings ``s``;
-# the tuple-level functions below them unpack an AgentState once and call them.
+# the tuple-level functions below them unpack an AgentState once and call them.  Even unpacked, an
+# array argument of an inlined kernel that branches or calls can keep an atomic incref/decref pair per
+# call; a hot loop therefore runs on borrowed arrays (``agents.borrow``), as ``trials.loops`` does.
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
