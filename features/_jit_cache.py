@@ -13,7 +13,7 @@ import hashlib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("features", "agents", "envs", "trials", "experiments")
+PACKAGES = ("features", "agents", "envs", "trials", "experiments", "benchmarks")
 _STAMP = ROOT / "features" / "__pycache__" / "jit-sources.sha256"
 
 
