@@ -36,6 +36,7 @@ import os
 import random
 import re
 import socket
+import sqlite3
 import tempfile
 import time
 import traceback
@@ -47,6 +48,8 @@ from typing import Any, TypeVar
 from mlflow import MlflowClient
 from mlflow.entities import Metric, Param, Run, RunStatus, RunTag, ViewType
 from mlflow.exceptions import MlflowException
+from sqlalchemy import event
+from sqlalchemy.pool import Pool
 
 from sweep.spec import SweepSpec, Trial
 from trials.config import SETTINGS, TrialConfig, TrialResult, setting
@@ -147,6 +150,30 @@ def resolve_tracking_uri(uri: str | None = None) -> str:
 def slug(name: str) -> str:
     """A file-name-safe form of a sweep or environment name."""
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "sweep"
+
+
+@event.listens_for(Pool, "checkout")
+def _wal_commits_without_fsync(dbapi_connection: Any, connection_record: Any, proxy: Any) -> None:
+    """On an SQLite store in WAL mode (``Tracking.prepare`` sets it), commit with ``synchronous=NORMAL``.
+
+    Why: with the default FULL, every commit waits for an fsync of the WAL; on this machine's disk
+    that was 40-100 ms of each trial's logging, time in which the worker's core sat idle (measured:
+    94-160 ms of wall time a trial against 57-64 ms). In WAL mode NORMAL cannot corrupt the database;
+    a power loss or OS crash may lose the last commits, which resume then runs again (a trial counts
+    only once its FINISHED commit is in the store). A crash of the program itself loses nothing.
+    """
+    # At checkout, not at connect: MLflow opens its pooled connections before ``prepare`` sets WAL.
+    if not isinstance(dbapi_connection, sqlite3.Connection) or connection_record.info.get("wal_normal"):
+        return
+    cursor = dbapi_connection.cursor()
+    try:
+        # A connection opened before the switch to WAL reports its old mode until it next reads.
+        cursor.execute("SELECT count(*) FROM sqlite_master").fetchone()
+        if str(cursor.execute("PRAGMA journal_mode").fetchone()[0]).lower() == "wal":
+            cursor.execute("PRAGMA synchronous=NORMAL")
+            connection_record.info["wal_normal"] = True
+    finally:
+        cursor.close()
 
 
 def sqlite_path(uri: str) -> Path | None:

@@ -154,3 +154,20 @@ def test_run_names_lead_with_what_varies_and_the_experiment_opens_on_training_ru
     run_id = tracking.start_trial(exp, "", spec.name, spec.trials[-1], 1, spec.feature_kind)
     run = tracking.client.get_run(run_id)
     assert run.info.run_name == "tug_of_war m=200 #1" and run.data.tags[TAG_KEY] == spec.trials[-1].key
+
+
+def test_a_wal_store_commits_without_fsync_and_other_sqlite_files_keep_full(tmp_path):
+    """synchronous=NORMAL (1) on the sweep's WAL store, whose commits then skip the fsync; a plain
+    SQLite file opened through SQLAlchemy in the same process keeps SQLite's default FULL (2)."""
+    import sqlalchemy
+
+    tr = Tracking(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    tr.prepare()
+    tr.client.search_experiments(max_results=1)  # MLflow's pooled connections predate WAL
+    with tr.client._tracking_client.store.engine.connect() as con:
+        assert con.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+        assert con.exec_driver_sql("PRAGMA synchronous").scalar() == 1
+    other = sqlalchemy.create_engine(f"sqlite:///{tmp_path / 'other.db'}")
+    with other.connect() as con:
+        assert con.exec_driver_sql("PRAGMA journal_mode").scalar() == "delete"
+        assert con.exec_driver_sql("PRAGMA synchronous").scalar() == 2
