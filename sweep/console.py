@@ -101,6 +101,7 @@ def summary_text(stats: Any, cells: Iterable[str], cell_keys: dict[str, list[str
 
 
 def _row(stats: Any, cell: str, keys: list[str]) -> dict[str, Any]:
+    from sweep.spec import cell_values
     from sweep.stats import mean_ci  # imported here: it loads scipy, which only the summary needs
 
     recs = [stats.records.get(k) for k in keys]
@@ -108,7 +109,7 @@ def _row(stats: Any, cell: str, keys: list[str]) -> dict[str, Any]:
     failed = sum(1 for r in recs if r is not None and r.status == "failed")
     scores = [r.metrics["final_score"] for r in fin if r.metrics and "final_score" in r.metrics]
     evals = [r.metrics["eval_return_mean"] for r in fin if r.metrics and "eval_return_mean" in r.metrics]
-    row: dict[str, Any] = dict(kv.split("=", 1) for kv in cell.split(","))
+    row: dict[str, Any] = dict(cell_values(cell))
     row.update(
         finished=f"{len(fin)}/{len(keys)}",
         diverged=str(sum(1 for r in fin if r.status == "diverged")),

@@ -37,7 +37,7 @@ import time
 import urllib.error
 import urllib.request
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any
 
@@ -46,7 +46,7 @@ from mlflow.entities import RunTag
 from ray.exceptions import RayError
 
 from sweep.console import Console, Live, progress_line, summary_text
-from sweep.spec import SweepSpec, Trial
+from sweep.spec import SweepSpec, Trial, select_trials
 from sweep.tracking import (
     TAG_KEY,
     Tracking,
@@ -416,6 +416,8 @@ class Driver:
     :param out: where the progress bar goes (stderr); the summary goes to ``summary_out``.
     :param on_tick: called with the driver on every scheduling step (tests use it to kill things).
     :param tracking_wait: how long to wait for a tracking server that is starting (seconds).
+    :param only: run only part of the grid, ``["m=100,153", ...]`` (``spec.select_trials``; a bad
+        one raises ``SpecError``); counts, the summary and the exit code are then over that part.
 
     The constructor checks the Ray address and waits for a tracking server before anything is
     written, so that an unreachable one fails in seconds with one line.
@@ -431,10 +433,13 @@ class Driver:
         summary_out: IO[str] | None = None,
         on_tick: Callable[[Driver], None] | None = None,
         tracking_wait: float = SERVER_WAIT_SECONDS,
+        only: Sequence[str] = (),
     ) -> None:
         if max_concurrent is not None and max_concurrent < 1:
             raise ValueError("max_concurrent must be >= 1")
         self.spec = spec
+        self.only = tuple(only)
+        self.trials = select_trials(spec, self.only)  # before anything is touched: a bad --only starts nothing
         self.uri = tracking_uri
         self.address = address
         self.max_concurrent = max_concurrent
@@ -451,7 +456,7 @@ class Driver:
         os.environ.setdefault(_QUIET_URLS, "true")  # before ray.init: the embedded Ray's workers inherit it
         self.tracking = Tracking(tracking_uri)
         self.slots: list[_Slot] = []
-        self.stats = SweepStats(spec.name, len(spec.trials))
+        self.stats = SweepStats(spec.name, len(self.trials))
         self._queue: deque[tuple[Trial, int, bool]] = deque()
         self._prior_runs: dict[str, int] = {}
         self._lost: dict[str, int] = {}
@@ -490,14 +495,16 @@ class Driver:
         self._check_conflicts(tr.trial_runs(exp))
         with _claim_lock(self.uri):
             self._check_busy(exp)
-            self._parent_id = tr.parent_run(exp, spec)
+            self._parent_id = tr.parent_run(exp, spec, " ".join(self.only))
             self._heartbeat(force=True)
         st.parent_run_id, st.experiment_id = self._parent_id, exp
         runs = tr.trial_runs(exp)  # again: until the claim, another driver may have been finishing
         stale = tr.mark_lost(runs, "attempt lost: a previous sweep driver stopped before the trial finished")
         todo = self._take_stock(runs)
         self._print(
-            f"sweep {spec.name}: {len(spec.trials)} trials, {st.already_done} already FINISHED, {len(todo)} to run"
+            f"sweep {spec.name}: {len(self.trials)} trials"
+            + (f" (of {len(spec.trials)}; --only {' '.join(self.only)})" if self.only else "")
+            + f", {st.already_done} already FINISHED, {len(todo)} to run"
             + (f" ({stale} stale runs marked FAILED)" if stale else "")
         )
         return todo
@@ -508,13 +515,13 @@ class Driver:
         for run in runs:
             key = run.data.tags.get(TAG_KEY, "")
             self._prior_runs[key] = self._prior_runs.get(key, 0) + 1
-        for t in self.spec.trials:
+        for t in self.trials:
             if t.key in done:
                 run = done[t.key]
                 outcome = run.data.tags.get("outcome", "completed")
                 st.records[t.key] = TrialRecord(t.key, outcome, run.info.run_id, metrics=dict(run.data.metrics))
-        todo = [t for t in self.spec.trials if t.key not in done]
-        st.already_done = len(self.spec.trials) - len(todo)
+        todo = [t for t in self.trials if t.key not in done]
+        st.already_done = len(self.trials) - len(todo)
         return todo
 
     def _check_busy(self, experiment_id: str) -> None:
@@ -912,8 +919,9 @@ class Driver:
     def _draw(self, final: bool = False) -> None:
         self.console.draw(self.progress_line, final)
 
-    def resume_command(self) -> str:
-        """The command that resumes this sweep with the options it was given."""
+    def resume_command(self, only: bool = True) -> str:
+        """The command that resumes this sweep with the options it was given (all but ``--only``
+        when ``only`` is false: the command that runs the whole grid)."""
         cmd = ["sweep", "run", self.spec.source or self.spec.name]
         if self.address:
             cmd += ["--address", self.address]
@@ -922,12 +930,14 @@ class Driver:
             cmd += ["--max-concurrent", str(self.max_concurrent)]
         if self.tracking_wait != SERVER_WAIT_SECONDS:
             cmd += ["--tracking-wait", f"{self.tracking_wait:g}"]
+        for item in self.only if only else ():
+            cmd += ["--only", item]
         return shlex.join(cmd)
 
     def _summary(self) -> None:
         st, spec = self.stats, self.spec
         cell_keys: dict[str, list[str]] = {}
-        for t in spec.trials:
+        for t in self.trials:
             cell_keys.setdefault(t.cell, []).append(t.key)
         src = shlex.quote(spec.source or spec.name)
         hints = [
@@ -936,9 +946,11 @@ class Driver:
         ]
         if st.interrupted or st.exit_code != 0:
             hints.append(f"resume:  {self.resume_command()}")
+        if self.only and len(self.trials) < len(spec.trials):
+            hints.append(f"all:     {self.resume_command(only=False)}   (the whole grid: runs only what is missing)")
         if st.store_error:
             hints.append(f"ERROR:   {st.store_error}")
-        self.summary_out.write(summary_text(st, spec.cells, cell_keys, hints))
+        self.summary_out.write(summary_text(st, list(cell_keys), cell_keys, hints))
         self.summary_out.flush()
 
 

@@ -76,16 +76,34 @@ def add_parser(subparsers) -> None:
         help="how long to wait for a tracking server that is still starting (default: 120; a port where "
         "nothing listens gets a quarter of it)",
     )
+    p.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="KEY=V[,V...]",
+        help="run only the cells whose KEY (a name in the trial keys: env_id, hashing, m, alpha, ...) has one "
+        "of these values; repeat for more keys (all must match). The trials keep the sweep's name, keys and "
+        "seeds, so the rest of the grid can run later; e.g. --only m=100,153,235",
+    )
     p.add_argument("--dry-run", action="store_true", help="validate the file and list its trials; start nothing")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
+    from sweep.spec import SpecError, select_trials
+
     spec = load_spec_or_fail(args.file)
+    try:
+        trials = select_trials(spec, args.only)
+    except SpecError as err:
+        print(f"sweep run: {err}", file=sys.stderr)
+        return 2
     if args.dry_run:
-        for t in spec.trials:
+        for t in trials:
             print(f"{t.key}  seed={t.config.seed}  hash_seed={t.config.resolved_hash_seed}")
-        print(f"{len(spec.trials)} trials in {len(spec.cells)} cells; sweep (MLflow experiment) {spec.name!r}")
+        cells = len(dict.fromkeys(t.cell for t in trials))
+        part = f" (of {len(spec.trials)}, selected by --only)" if args.only else ""
+        print(f"{len(trials)} trials in {cells} cells{part}; sweep (MLflow experiment) {spec.name!r}")
         return 0
 
     _embedded_ray_on_loopback(args.address)
@@ -96,7 +114,8 @@ def main(args: argparse.Namespace) -> int:
     install_sigterm_handler()  # the driver puts it back after ray.init, which replaces it
     try:
         wait = {} if args.tracking_wait is None else {"tracking_wait": args.tracking_wait}
-        stats = Driver(spec, uri, address=args.address, max_concurrent=args.max_concurrent, **wait).run()
+        driver = Driver(spec, uri, address=args.address, max_concurrent=args.max_concurrent, only=args.only, **wait)
+        stats = driver.run()
     except ConflictError as err:  # also BusyError: another driver is running this sweep
         print(f"sweep run: {args.file}: name: {err}", file=sys.stderr)
         return 2

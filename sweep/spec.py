@@ -60,6 +60,7 @@ __all__ = [
     "SweepSpec",
     "load_spec",
     "parse_spec",
+    "select_trials",
     "GRID_KEYS",
     "CASE_KEYS",
     "TOP_KEYS",
@@ -167,6 +168,57 @@ class SweepSpec:
             if t.key == key:
                 return t
         raise KeyError(key)
+
+
+def cell_values(cell: str) -> dict[str, str]:
+    """A cell key as its settings: ``"hashing=standard,m=50"`` -> ``{"hashing": "standard", "m": "50"}``."""
+    return dict(kv.split("=", 1) for kv in cell.split(","))
+
+
+def _same_value(asked: str, stored: str) -> bool:
+    try:  # numbers compare as numbers: m=100.0 is m=100, alpha=.1 is alpha=0.1
+        return float(asked) == float(stored)
+    except ValueError:
+        return asked == stored
+
+
+def select_trials(spec: SweepSpec, only: Sequence[str]) -> tuple[Trial, ...]:
+    """The trials whose cell matches every ``KEY=V1,V2,...`` of ``only`` (one of the values at each key).
+
+    This runs part of a grid under the sweep's own name, keys and seeds (``sweep run --only``): the
+    part's results are the whole sweep's, and the rest can run later.  A key that no cell names, or
+    a value that no cell has, is refused (``SpecError`` at ``--only``) before anything starts.
+    """
+    if not only:
+        return spec.trials
+    names = list(cell_values(spec.trials[0].cell)) if spec.trials else []
+    wanted: dict[str, list[str]] = {}
+    for item in only:
+        key, eq, values = item.partition("=")
+        key = key.strip()
+        if not eq or not key or not values.strip():
+            raise SpecError("--only", f"expected KEY=VALUE[,VALUE...], e.g. m=100,153; got {item!r}")
+        key = _KEY_NAME.get(key, key)
+        if key not in names:
+            raise SpecError("--only", f"unknown key {key!r} (the cells of this file are named by {', '.join(names)})")
+        wanted.setdefault(key, []).extend(v.strip() for v in values.split(","))
+    have: dict[str, list[str]] = {k: [] for k in names}
+    for cell in spec.cells:
+        for k, v in cell_values(cell).items():
+            if v not in have[k]:
+                have[k].append(v)
+    for key, values in wanted.items():
+        for v in values:
+            if not any(_same_value(v, h) for h in have[key]):
+                raise SpecError("--only", f"{key}={v} matches no cell of this file ({key}: {', '.join(have[key])})")
+    picked = tuple(
+        t
+        for t in spec.trials
+        if all(any(_same_value(v, cell_values(t.cell)[k]) for v in vs) for k, vs in wanted.items())
+    )
+    if not picked:
+        raise SpecError("--only", f"no cell of this file matches all of {' '.join(only)}")
+    return picked
 
 
 # --------------------------------------------------------------------------------------- loading

@@ -90,6 +90,7 @@ TAG_ATTEMPT = "sweep.attempt"
 TAG_WORKER = "sweep.worker"
 TAG_ERROR = "sweep.error"
 TAG_DUPLICATE = "sweep.duplicate_of"
+TAG_ONLY = "sweep.only"  # the part of the grid the last invocation ran (`sweep run --only`); "" for all of it
 TAG_OUTCOME = "outcome"
 TAG_PARENT = "mlflow.parentRunId"
 TAG_RUN_NAME = "mlflow.runName"
@@ -440,20 +441,22 @@ class Tracking:
                 raise TrackingError(f"cannot create experiment {name!r}: {err}") from err
             return exp.experiment_id
 
-    def parent_run(self, experiment_id: str, spec: SweepSpec) -> str:
-        """The sweep's parent run (created on first use), set RUNNING for this invocation."""
+    def parent_run(self, experiment_id: str, spec: SweepSpec, only: str = "") -> str:
+        """The sweep's parent run (created on first use), set RUNNING for this invocation, which runs
+        the part of the grid that ``only`` names (``sweep run --only``; "" for all of it)."""
         path = sqlite_path(self.uri)
         with store_lock(path) if path is not None else contextlib.nullcontext():
             # Under the lock, so that two drivers starting together find or make one parent run.
-            return self._parent_run(experiment_id, spec)
+            return self._parent_run(experiment_id, spec, only)
 
-    def _parent_run(self, experiment_id: str, spec: SweepSpec) -> str:
+    def _parent_run(self, experiment_id: str, spec: SweepSpec, only: str) -> str:
         run_id = self.find_parent(experiment_id)
         tags = {
             TAG_NAME: spec.name,
             TAG_ROLE: "parent",
             "sweep.trials": str(len(spec.trials)),
             "sweep.file": spec.source or "",
+            TAG_ONLY: only,
         }
         if spec.description:
             tags[TAG_NOTE] = spec.description

@@ -231,13 +231,18 @@ def test_small_sweep_end_to_end_then_resume_runs_only_missing_failed_and_new_tri
 ):
     path = write_sweep(SMALL.format(name="e2e", trials=1))
     spec = load_spec(path)
-    stats = _run(spec, tracking_uri, max_concurrent=1)
-    assert stats.exit_code == 0
-    assert (stats.completed + stats.diverged, stats.failed, stats.already_done) == (4, 0, 0)
-
+    # Part of the grid first (--only), then the whole: the rest runs, and nothing twice.
+    part = _run(spec, tracking_uri, max_concurrent=1, only=["m=50"])
+    assert (part.exit_code, part.total, part.completed + part.diverged) == (0, 2, 2)
     tr = Tracking(tracking_uri)
     exp = tr.experiment_id("e2e", create=False)
     parent = tr.find_parent(exp)
+    assert tr.client.get_run(parent).data.tags["sweep.only"] == "m=50"
+    stats = _run(spec, tracking_uri, max_concurrent=1)
+    assert stats.exit_code == 0
+    assert (stats.completed + stats.diverged, stats.failed, stats.already_done) == (2, 0, 2)
+    assert tr.client.get_run(parent).data.tags["sweep.only"] == ""
+
     runs = tr.trial_runs(exp)
     assert len(runs) == 4 and all(r.info.status == "FINISHED" for r in runs)
     assert tr.client.get_run(parent).info.status == "FINISHED"

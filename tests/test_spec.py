@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import textwrap
 from pathlib import Path
 
@@ -219,6 +220,46 @@ def test_cli_dry_run_lists_the_trials(tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.count("trial=") == 8
     assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_only_selects_part_of_the_grid_with_the_sweeps_own_keys_and_seeds():
+    """``--only``: one of the values at each key, every key; numbers compare as numbers."""
+    from sweep.spec import select_trials
+
+    spec = parse_spec(MINIMAL.replace("alpha: 0.5", "alpha: [0.1, 0.5]"))
+    whole = {t.key: t for t in spec.trials}
+    assert select_trials(spec, []) == spec.trials
+    part = select_trials(spec, ["m=50.0", "alpha=.5"])
+    assert {(t.config.m, t.config.alpha) for t in part} == {(50, 0.5)}
+    assert len(part) == 2 * 2  # both hashing methods, both trials
+    assert all(whole[t.key] == t for t in part)  # the same trials, seeds and all, as in the whole grid
+    both = select_trials(spec, ["m=50,200", "hashing=tug_of_war"])
+    assert len(both) == 2 * 2 * 2 and {t.config.hashing for t in both} == {"tug_of_war"}
+    assert select_trials(spec, ["env.id=MountainCar-v0"]) == spec.trials  # the YAML name works too
+    refused = {
+        "x=1": "unknown key 'x' (the cells of this file are named by env_id, hashing, m, alpha)",
+        "m=51": "m=51 matches no cell of this file (m: 50, 200)",
+        "m": "expected KEY=VALUE[,VALUE...]",
+        "m=": "expected KEY=VALUE[,VALUE...]",
+    }
+    for item, reason in refused.items():
+        with pytest.raises(SpecError, match="^--only: " + re.escape(reason)):
+            select_trials(spec, [item])
+
+
+def test_cli_only_with_a_bad_key_exits_2_before_anything_starts(tmp_path, capsys, monkeypatch):
+    from sweep.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    f = tmp_path / "ok.yaml"
+    f.write_text(MINIMAL)
+    assert main(["run", str(f), "--only", "m=51"]) == 2
+    assert capsys.readouterr().err == "sweep run: --only: m=51 matches no cell of this file (m: 50, 200)\n"
+    assert list(tmp_path.iterdir()) == [f]  # no store
+    assert main(["run", str(f), "--dry-run", "--only", "m=200"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("trial=") == 4 and out.count(",m=200,") == 4
+    assert "4 trials in 2 cells (of 8, selected by --only)" in out
 
 
 # ------------------------------------------------------------------------------ features.kind: atari
