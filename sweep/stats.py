@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["mean_ci", "welch", "bootstrap_ci", "BOOTSTRAP_RESAMPLES", "BOOTSTRAP_SEED"]
+__all__ = ["mean_ci", "welch", "bootstrap_ci", "wilson_ci", "BOOTSTRAP_RESAMPLES", "BOOTSTRAP_SEED"]
 
 BOOTSTRAP_RESAMPLES = 10_000
 """Resamples per bootstrap interval: the Monte-Carlo error of a 2.5% quantile is then about 0.2% of n."""
@@ -112,3 +112,17 @@ def welch(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray) -> t
         warnings.simplefilter("ignore", RuntimeWarning)  # scipy's precision warning on near-constant data
         res = stats.ttest_ind(a, b, equal_var=False)
     return float(res.statistic), float(res.pvalue)
+
+
+def wilson_ci(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """The Wilson score ``level`` interval of a proportion of ``k`` in ``n`` (NaNs for ``n = 0``).
+
+    Unlike the normal approximation it stays within [0, 1], and it does not collapse to a point at
+    0 of n or n of n: 0 of 35 diverged trials still allows a divergence rate of up to 10%.
+    """
+    from scipy import stats
+
+    if n <= 0:
+        return float("nan"), float("nan")
+    ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method="wilson")
+    return float(ci.low), float(ci.high)

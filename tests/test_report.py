@@ -112,7 +112,7 @@ def test_best_alpha_skips_diverged_configurations_and_the_plot_is_logged(store, 
         ("tug_of_war", 1000): 0.5,
     }
     pngs = sorted(p.name for p in (tmp_path / "out").glob("*.png"))
-    assert pngs == ["final_score_vs_m-MountainCar-v0.png", "performance_vs_m.png"]
+    assert pngs == ["divergence_vs_m.png", "final_score_vs_m-MountainCar-v0.png", "performance_vs_m.png"]
     assert (tmp_path / "out" / "final_score_vs_m-MountainCar-v0.png").stat().st_size > 10_000
     logged = {f.path for f in Tracking(uri).client.list_artifacts(parent, "report")}
     assert {"report/summary.csv", "report/best_alpha.csv", "report/final_score_vs_m-MountainCar-v0.png"} <= logged
@@ -359,6 +359,37 @@ def test_figure2_files_are_drawn_and_logged_and_printed(fig2_store, tmp_path, ca
     assert png.stat().st_size > 20_000
     logged = {f.path for f in Tracking(uri).client.list_artifacts(parent, "report")}
     assert {"report/performance_vs_m.png", "report/performance_vs_m.csv", "report/comparison.csv"} <= logged
+
+
+def _wilson(k: int, n: int, z: float = stats.norm.ppf(0.975)) -> tuple[float, float]:
+    """The Wilson score interval from its formula, independently of scipy's binomtest."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+
+
+def test_divergence_counts_every_diverged_trial_with_a_wilson_interval(fig2_store, fig2_report):
+    """``divergence_vs_m``: one row per (env, method, m, alpha) with the planted counts, and a figure."""
+    spec, uri, planted, parent = fig2_store
+    rep, out = fig2_report
+    div = pd.read_csv(out / "divergence_vs_m.csv")
+    assert len(div) == len(planted) == 2 * 2 * 3 * 2
+    for r in div.itertuples():
+        trials = planted[(r.env_id, r.hashing, r.m, r.alpha)]
+        k = sum(1 for _, _, d in trials if d)
+        assert (r.trials, r.diverged) == (len(trials), k)
+        assert r.fraction == pytest.approx(k / len(trials), abs=1e-15)
+        assert (r.fraction_low, r.fraction_high) == pytest.approx(_wilson(k, len(trials)), abs=1e-12)
+        assert 0.0 <= r.fraction_low <= r.fraction <= r.fraction_high <= 1.0
+    assert div["diverged"].sum() == len(_DIVERGED)
+    none = div[div["diverged"] == 0].iloc[0]  # 0 of 3 still allows a rate of up to 56%
+    assert none.fraction_low == pytest.approx(0.0, abs=1e-15) and none.fraction_high == pytest.approx(0.5615, abs=1e-4)
+    png = out / "divergence_vs_m.png"
+    assert png.stat().st_size > 20_000
+    assert all(_has_colour(png, style_colour) for style_colour in ("#D55E00", "#0072B2"))
+    logged = {f.path for f in Tracking(uri).client.list_artifacts(parent, "report")}
+    assert {"report/divergence_vs_m.png", "report/divergence_vs_m.csv"} <= logged
 
 
 # ------------------------------------- honest figures: bimodal outcomes, dependent_sign, one colour per method

@@ -17,7 +17,14 @@ from sweep.report.atari import (
     score_distribution,
     welch_counts,
 )
-from sweep.report.classic import FIGURE2_ENVS, figure2_comparison, figure2_performance, plot_performance
+from sweep.report.classic import (
+    FIGURE2_ENVS,
+    figure2_comparison,
+    figure2_divergence,
+    figure2_performance,
+    plot_divergence,
+    plot_performance,
+)
 from sweep.report.summary import best_alpha, load_runs, plot_final_score, pooled_settings, summarize, trial_values
 from sweep.tracking import Tracking, TrackingError
 
@@ -35,6 +42,7 @@ class Report:
     parent_run_id: str | None
     performance: pd.DataFrame = field(default_factory=pd.DataFrame)
     comparison: pd.DataFrame = field(default_factory=pd.DataFrame)
+    divergence: pd.DataFrame = field(default_factory=pd.DataFrame)
     scores: pd.DataFrame = field(default_factory=pd.DataFrame)
     alpha_selection: pd.DataFrame = field(default_factory=pd.DataFrame)
     welch: pd.DataFrame = field(default_factory=pd.DataFrame)
@@ -46,8 +54,9 @@ def make_report(name: str, uri: str, out_dir: str | Path) -> Report:
     """Write the report of sweep ``name`` to ``out_dir`` and log every file on its parent run (``report/``).
 
     Always: ``summary.csv``, ``best_alpha.csv`` and ``final_score_vs_m-ENV.png``.  For Mountain Car
-    and Acrobot runs (Sec. 4.2.1, Figure 2): ``performance_vs_m.csv``, ``performance_vs_m.png`` and
-    ``comparison.csv``.  For ``ALE/...`` runs (Sec. 4.2.2, Figure 3): ``normalized_scores.csv``,
+    and Acrobot runs (Sec. 4.2.1, Figure 2): ``performance_vs_m.csv``, ``performance_vs_m.png``,
+    ``comparison.csv``, ``divergence_vs_m.csv`` and ``divergence_vs_m.png``.  For ``ALE/...`` runs
+    (Sec. 4.2.2, Figure 3): ``normalized_scores.csv``,
     ``score_distribution.csv``, ``score_distribution.png``, ``welch.csv`` and ``welch_games.csv``,
     plus ``alpha_selection.csv`` when a (hashing, m) was run at several alphas; the cross-game
     analysis then uses the selected alpha of each (hashing, m).
@@ -74,10 +83,16 @@ def make_report(name: str, uri: str, out_dir: str | Path) -> Report:
             rep.notes.append(f"Figure 2 pools runs whose {', '.join(pooled)} differ")
         rep.performance = figure2_performance(trials)
         rep.comparison = figure2_comparison(trials, rep.performance)
-        for f, df in (("performance_vs_m.csv", rep.performance), ("comparison.csv", rep.comparison)):
+        rep.divergence = figure2_divergence(trials)
+        for f, df in (
+            ("performance_vs_m.csv", rep.performance),
+            ("comparison.csv", rep.comparison),
+            ("divergence_vs_m.csv", rep.divergence),
+        ):
             df.to_csv(out / f, index=False)
             files.append(out / f)
         files.append(plot_performance(rep.performance, trials, out / "performance_vs_m.png", name))
+        files.append(plot_divergence(rep.divergence, out / "divergence_vs_m.png", name))
         for r in rep.performance[rep.performance["note"] != ""].itertuples():
             rep.notes.append(f"Figure 2, {r.env_id}, {r.hashing}, m={r.m}: no point, {r.note} (alphas {r.alphas})")
 

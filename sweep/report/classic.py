@@ -5,6 +5,9 @@ alpha, and the per-m Welch comparisons of the methods.
 against m, every trial drawn, bootstrap 95% intervals, the random agent's level.
 ``comparison.csv``: per m and pair of methods (tug-of-war against standard hashing; with
 ``dependent_sign`` runs, also dependent sign against each), a two-sided Welch test at 95%.
+``divergence_vs_m.csv`` / ``.png``: the fraction of trials that diverged, per method, m and alpha,
+with Wilson 95% intervals.  The paper's rule drops an alpha at the first diverged trial, so this is
+what decides which alphas Figure 2 may use, and why a point is missing.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import pandas as pd
 from envs.registry import COMPILED
 from sweep.report import style
 from sweep.report.summary import PAIRS, alpha_list, possible_range
-from sweep.stats import bootstrap_ci, mean_ci, welch
+from sweep.stats import bootstrap_ci, mean_ci, welch, wilson_ci
 
 __all__ = [
     "FIGURE2_ENVS",
@@ -27,7 +30,9 @@ __all__ = [
     "random_agent_steps",
     "figure2_performance",
     "figure2_comparison",
+    "figure2_divergence",
     "plot_performance",
+    "plot_divergence",
 ]
 
 FIGURE2_ENVS = tuple(COMPILED)  # the environments with compiled dynamics: Mountain Car and Acrobot
@@ -273,6 +278,84 @@ def plot_performance(performance: pd.DataFrame, trials: pd.DataFrame, path: Path
         "dots: trials; bars: bootstrap 95% CI",
         fontsize=9,
     )
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def figure2_divergence(trials: pd.DataFrame, level: float = 0.95) -> pd.DataFrame:
+    """Per (env_id, hashing, m, alpha): FINISHED trials, how many diverged, the fraction and its
+    Wilson ``level`` interval (``wilson_ci``)."""
+    cols = ["env_id", "hashing", "m", "alpha", "trials", "diverged", "fraction", "fraction_low", "fraction_high"]
+    fig2 = trials[trials["env_id"].isin(FIGURE2_ENVS)]
+    rows = []
+    for (env_id, hashing, m, alpha), g in fig2.groupby(["env_id", "hashing", "m", "alpha"], sort=True):
+        n, k = int(len(g)), int((g["outcome"] == "diverged").sum())
+        low, high = wilson_ci(k, n, level)
+        rows.append((env_id, hashing, int(m), float(alpha), n, k, k / n, low, high))
+    out = pd.DataFrame(rows, columns=cols)
+    order = {h: i for i, h in enumerate(style.method_order(out["hashing"].unique()))}
+    key = out["hashing"].map(order)
+    return out.assign(_o=key).sort_values(["env_id", "_o", "m", "alpha"]).drop(columns="_o").reset_index(drop=True)
+
+
+def plot_divergence(divergence: pd.DataFrame, path: Path, name: str) -> Path:
+    """The fraction of trials that diverged against m: a row of panels per environment, one panel per
+    alpha, one line per method (its colour), with Wilson 95% bars and the trial count per point."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import ticker
+
+    envs = list(dict.fromkeys(divergence["env_id"]))
+    alphas = sorted(divergence["alpha"].unique())
+    fig, axes = plt.subplots(
+        len(envs), len(alphas), figsize=(3.3 * len(alphas), 3.0 * len(envs)), squeeze=False, sharey=True
+    )
+    methods = style.method_order(divergence["hashing"].unique())
+    for row, env_id in zip(axes, envs, strict=True):
+        e = divergence[divergence["env_id"] == env_id]
+        ms = sorted(e["m"].unique())
+        for ax, alpha in zip(row, alphas, strict=True):
+            for i, hashing in enumerate(methods):
+                h = e[(e["hashing"] == hashing) & (e["alpha"] == alpha)].sort_values("m")
+                if h.empty:
+                    continue
+                # Methods side by side at each m (a few per cent of a decade), so the bars do not overlap.
+                x = h["m"].to_numpy(dtype=float) * 10 ** (0.03 * (i - (len(methods) - 1) / 2))
+                y = h["fraction"].to_numpy(dtype=float)
+                err = np.vstack([y - h["fraction_low"].to_numpy(), h["fraction_high"].to_numpy() - y])
+                ax.errorbar(
+                    x,
+                    y,
+                    yerr=err,
+                    color=style.colour(hashing),
+                    marker=style.METHOD_MARKERS.get(hashing, "o"),
+                    linestyle=style.METHOD_LINESTYLES.get(hashing, "-"),
+                    markersize=4,
+                    linewidth=1.2,
+                    capsize=2,
+                    label=style.method_label(hashing),
+                )
+            ax.set_xscale("log")
+            ax.set_ylim(-0.03, 1.03)
+            ax.xaxis.set_major_locator(ticker.FixedLocator(ms))
+            ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:,.0f}"))
+            ax.xaxis.set_minor_formatter(ticker.NullFormatter())
+            ax.tick_params(axis="x", labelsize=7, labelrotation=45)
+            ax.set_title(f"{env_id}, α = {alpha:g}", fontsize=9)
+            ax.grid(True, alpha=0.3)
+            ax.set_xlabel("hash table size m", fontsize=8)
+        row[0].set_ylabel("fraction of trials diverged")
+        counts = e["trials"]
+        n = f"{counts.min()}" if counts.min() == counts.max() else f"{counts.min()}–{counts.max()}"
+        row[-1].annotate(f"{n} trials per point", xy=(1.0, 1.0), xycoords="axes fraction", xytext=(-3, -3),
+                         textcoords="offset points", ha="right", va="top", fontsize=7)  # fmt: skip
+    style.shared_legend(fig, axes.ravel())
+    fig.suptitle(f"{name}\nfraction of trials diverged (bars: Wilson 95% CI); an α that ever diverged is "
+                 "not used in Figure 2", fontsize=9)  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
