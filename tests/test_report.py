@@ -98,6 +98,17 @@ def test_summary_matches_an_independent_computation(store, tmp_path):
         )
     assert rep.table.shape[0] == 8
 
+    # trials.csv: one row per FINISHED trial, with its numbers and the seeds that rerun it.
+    rows = pd.read_csv(tmp_path / "out" / "trials.csv", dtype={"seed": str, "hash_seed": str})
+    assert sorted(rows["key"]) == sorted(results) and failed_key not in set(rows["key"])
+    for r in rows.itertuples():
+        t, res = spec.trial(r.key), results[r.key]
+        assert (r.trial, r.seed, r.hash_seed) == (t.index, str(t.config.seed), str(t.config.hash_seed))
+        assert (r.outcome, r.steps) == (res.outcome, res.steps)
+        assert r.final_score == pytest.approx(res.episode_returns[-500:].mean(), rel=1e-12)
+        if res.eval_returns.size:
+            assert r.eval_length_mean == pytest.approx(res.eval_lengths.mean(), rel=1e-12)
+
 
 def test_best_alpha_skips_diverged_configurations_and_the_plot_is_logged(store, tmp_path):
     spec, uri, _, _, parent = store

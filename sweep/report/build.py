@@ -53,7 +53,7 @@ class Report:
 def make_report(name: str, uri: str, out_dir: str | Path) -> Report:
     """Write the report of sweep ``name`` to ``out_dir`` and log every file on its parent run (``report/``).
 
-    Always: ``summary.csv``, ``best_alpha.csv`` and ``final_score_vs_m-ENV.png``.  For Mountain Car
+    Always: ``summary.csv``, ``best_alpha.csv``, ``trials.csv`` and ``final_score_vs_m-ENV.png``.  For Mountain Car
     and Acrobot runs (Sec. 4.2.1, Figure 2): ``performance_vs_m.csv``, ``performance_vs_m.png``,
     ``comparison.csv``, ``divergence_vs_m.csv`` and ``divergence_vs_m.png``.  For ``ALE/...`` runs
     (Sec. 4.2.2, Figure 3): ``normalized_scores.csv``,
@@ -73,7 +73,14 @@ def make_report(name: str, uri: str, out_dir: str | Path) -> Report:
     best = best_alpha(table, trials)
     best_path = out / "best_alpha.csv"
     best.to_csv(best_path, index=False)
-    files = [summary_path, best_path] + (plot_final_score(best, trials, out, name) if not best.empty else [])
+    # Every FINISHED trial's numbers and seeds: the report's statistics can be recomputed from this
+    # file alone, without the store (which a paper-scale run keeps outside the checkout).
+    trials_path = out / "trials.csv"
+    trials.drop(columns=["env_kwargs"]).sort_values(["env_id", "hashing", "m", "alpha", "trial"]).to_csv(
+        trials_path, index=False
+    )
+    files = [summary_path, best_path, trials_path]
+    files += plot_final_score(best, trials, out, name) if not best.empty else []
     rep = Report(name, table, best, files, None)
 
     env_ids = runs.get("params.env_id", pd.Series(dtype=object)).astype(str)

@@ -27,6 +27,7 @@ from sweep.tracking import (
     TAG_CELL,
     TAG_KEY,
     TAG_ROLE,
+    TAG_TRIAL,
     Tracking,
     TrackingError,
     slug,
@@ -268,10 +269,12 @@ def trial_values(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per FINISHED trial run, the only runs that count (docs/sweep.md).
 
     Columns: ``env_id``, ``hashing``, ``m`` (int), ``alpha`` (float), ``key``, ``cell``, ``outcome``,
-    ``max_episode_steps``, ``env_kwargs`` (a dict) and each of ``METRICS`` (NaN where the run has none).
+    ``max_episode_steps``, ``env_kwargs`` (a dict), each of ``METRICS`` (NaN where the run has none),
+    then ``trial`` (the index in its cell), ``steps`` (agent steps), ``seed`` and ``hash_seed`` (as
+    text: 64-bit values), with which ``sweep trial`` reruns one trial.
     """
     cols = ["env_id", "hashing", "m", "alpha", "key", "cell", "outcome", "max_episode_steps", "env_kwargs"]
-    cols += list(METRICS)
+    cols += list(METRICS) + ["trial", "steps", "seed", "hash_seed"]
     if runs.empty or "status" not in runs:
         return pd.DataFrame(columns=cols)
     fin = runs[runs["status"] == "FINISHED"]
@@ -291,6 +294,10 @@ def trial_values(runs: pd.DataFrame) -> pd.DataFrame:
             "max_episode_steps": pd.to_numeric(col("params.max_episode_steps", "5000"), errors="coerce"),
             "env_kwargs": [_json_dict(v) for v in col("params.env_kwargs", "{}")],
             **{metric: pd.to_numeric(col(f"metrics.{metric}"), errors="coerce").astype(float) for metric in METRICS},
+            "trial": pd.to_numeric(col(f"tags.{TAG_TRIAL}"), errors="coerce"),
+            "steps": pd.to_numeric(col("metrics.steps"), errors="coerce"),
+            "seed": col("params.seed", "").astype(str),
+            "hash_seed": col("params.hash_seed", "").astype(str),
         }
     )
     out = out.dropna(subset=["m", "alpha"])
