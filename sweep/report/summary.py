@@ -294,8 +294,8 @@ def trial_values(runs: pd.DataFrame) -> pd.DataFrame:
             "max_episode_steps": pd.to_numeric(col("params.max_episode_steps", "5000"), errors="coerce"),
             "env_kwargs": [_json_dict(v) for v in col("params.env_kwargs", "{}")],
             **{metric: pd.to_numeric(col(f"metrics.{metric}"), errors="coerce").astype(float) for metric in METRICS},
-            "trial": pd.to_numeric(col(f"tags.{TAG_TRIAL}"), errors="coerce"),
-            "steps": pd.to_numeric(col("metrics.steps"), errors="coerce"),
+            "trial": pd.to_numeric(col(f"tags.{TAG_TRIAL}"), errors="coerce").astype("Int64"),
+            "steps": pd.to_numeric(col("metrics.steps"), errors="coerce").round().astype("Int64"),
             "seed": col("params.seed", "").astype(str),
             "hash_seed": col("params.hash_seed", "").astype(str),
         }
