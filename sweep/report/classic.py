@@ -226,9 +226,9 @@ def plot_performance(performance: pd.DataFrame, trials: pd.DataFrame, path: Path
             strip.append((hashing, ms, [dict(zip(h["m"], h["alpha"], strict=True)).get(m, math.nan) for m in ms]))
             gaps = h["m"].to_numpy(dtype=float)[~np.isfinite(h["steps_mean"].to_numpy(dtype=float))]
             if gaps.size:
-                ax.plot(
+                ax.plot(  # one height per method, so that two methods' marks at one m do not hide each other
                     gaps,
-                    np.full(gaps.size, 0.02),
+                    np.full(gaps.size, 0.02 + 0.035 * hashed.index(hashing)),
                     "x",
                     color=style.colour(hashing),
                     markersize=8,
