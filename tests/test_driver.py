@@ -40,7 +40,7 @@ from sweep.driver import (
     wait_for_tracking_server,
 )
 from sweep.spec import load_spec, parse_spec
-from sweep.tracking import TAG_ERROR, TAG_KEY, TAG_PARENT, Tracking
+from sweep.tracking import TAG_ERROR, TAG_KEY, TAG_ONLY, TAG_PARENT, Tracking
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -237,11 +237,11 @@ def test_small_sweep_end_to_end_then_resume_runs_only_missing_failed_and_new_tri
     tr = Tracking(tracking_uri)
     exp = tr.experiment_id("e2e", create=False)
     parent = tr.find_parent(exp)
-    assert tr.client.get_run(parent).data.tags["sweep.only"] == "m=50"
+    assert tr.client.get_run(parent).data.tags[TAG_ONLY] == "m=50"
     stats = _run(spec, tracking_uri, max_concurrent=1)
     assert stats.exit_code == 0
     assert (stats.completed + stats.diverged, stats.failed, stats.already_done) == (2, 0, 2)
-    assert tr.client.get_run(parent).data.tags["sweep.only"] == ""
+    assert tr.client.get_run(parent).data.tags[TAG_ONLY] == ""
 
     runs = tr.trial_runs(exp)
     assert len(runs) == 4 and all(r.info.status == "FINISHED" for r in runs)
