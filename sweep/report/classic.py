@@ -294,10 +294,9 @@ def figure2_divergence(trials: pd.DataFrame, level: float = 0.95) -> pd.DataFram
         n, k = int(len(g)), int((g["outcome"] == "diverged").sum())
         low, high = wilson_ci(k, n, level)
         rows.append((env_id, hashing, int(m), float(alpha), n, k, k / n, low, high))
-    out = pd.DataFrame(rows, columns=cols)
-    order = {h: i for i, h in enumerate(style.method_order(out["hashing"].unique()))}
-    key = out["hashing"].map(order)
-    return out.assign(_o=key).sort_values(["env_id", "_o", "m", "alpha"]).drop(columns="_o").reset_index(drop=True)
+    order = {h: i for i, h in enumerate(style.method_order(sorted({r[1] for r in rows})))}
+    rows.sort(key=lambda r: (r[0], order[r[1]], r[2], r[3]))  # the methods in the figures' order
+    return pd.DataFrame(rows, columns=cols)
 
 
 def plot_divergence(divergence: pd.DataFrame, path: Path, name: str) -> Path:
