@@ -298,6 +298,7 @@ def test_figure2_points_follow_the_papers_selection_rule(fig2_store, fig2_report
         want = expected[(row.env_id, row.hashing, int(row.m))]
         if want is None:
             assert math.isnan(row.alpha) and math.isnan(row.steps_mean) and row.n == 0
+            assert math.isnan(row.reached_goal)
             assert "every alpha diverged" in row.note
             continue
         alpha, steps = want
@@ -472,6 +473,11 @@ def test_intervals_stay_within_what_is_possible_on_bimodal_outcomes(bimodal_repo
     assert std50["steps_mean"] + std50["ci95"] > CAP and std50["steps_mean"] - std50["ci95"] < 0
     assert (perf["ci_low"] >= 0).all() and (perf["ci_high"] <= perf["max_episode_steps"]).all()
     assert (perf["ci_low"] <= perf["steps_mean"]).all() and (perf["steps_mean"] <= perf["ci_high"]).all()
+    # reached_goal counts the selected alpha's trials that evaluate below the cap: 2 of 4 at standard's m=50.
+    for row in perf.itertuples():
+        planted = np.asarray(_BIMODAL[(row.hashing, row.m, row.alpha)])
+        assert row.reached_goal == (planted < CAP).sum()
+    assert std50["reached_goal"] == 2
     best = pd.read_csv(out / "best_alpha.csv")
     assert (best["final_score_ci_high"] <= 0).all() and (best["final_score_ci_low"] >= -CAP).all()
     assert (best["final_score_mean"] + best["final_score_ci95"] > 0).any()  # what the old bars drew
@@ -541,3 +547,17 @@ def test_one_colour_per_method_in_every_figure(bimodal_report):
     # The old figures drew tug-of-war red in one and orange in the other; neither is left.
     for old in ("#d62728", "#ff7f0e"):
         assert not any(_has_colour(f, old, 1) for f in figures)
+
+
+def test_summary_columns_do_not_depend_on_the_stores_column_order(fig2_store):
+    # MLflow's search_runs orders the params columns differently from one process to the next.
+    from sweep.report.summary import load_runs, summarize
+
+    spec, uri, _, _ = fig2_store
+    runs, _ = load_runs(uri, spec.name)
+    params = [c for c in runs.columns if c.startswith("params.")]
+    assert len(params) > 2
+    reordered = runs[[c for c in runs.columns if c not in params] + params[::-1]]
+    a, b = summarize(runs), summarize(reordered)
+    assert list(a.columns) == list(b.columns)
+    pd.testing.assert_frame_equal(a, b)

@@ -80,11 +80,12 @@ def figure2_performance(trials: pd.DataFrame, random_steps: dict[str, float] | N
     :returns: columns ``env_id``, ``hashing``, ``m``, ``alpha``, ``selected_by``, ``steps_mean`` (mean
         over the trials of ``eval_length_mean``), ``ci_low`` and ``ci_high`` (the percentile-bootstrap
         95% interval, within [0, the episode cap]: what the figure draws), ``ci95`` (Student-t
-        half-width, as ``mean_ci``), ``n``, ``alphas`` (those run), ``diverged_alphas`` (those
-        disqualified), ``max_episode_steps``, ``random_agent_steps``, ``note``.
+        half-width, as ``mean_ci``), ``n``, ``reached_goal`` (how many of the n trials evaluate below the
+        episode cap: on bimodal outcomes the mean mostly counts these), ``alphas`` (those run),
+        ``diverged_alphas`` (those disqualified), ``max_episode_steps``, ``random_agent_steps``, ``note``.
     """
     cols = ["env_id", "hashing", "m", "alpha", "selected_by", "steps_mean", "ci_low", "ci_high", "ci95", "n"]
-    cols += ["alphas", "diverged_alphas", "max_episode_steps", "random_agent_steps", "note"]
+    cols += ["reached_goal", "alphas", "diverged_alphas", "max_episode_steps", "random_agent_steps", "note"]
     t = trials[trials["env_id"].isin(FIGURE2_ENVS)]
     if t.empty:
         return pd.DataFrame(columns=cols)
@@ -107,10 +108,10 @@ def figure2_performance(trials: pd.DataFrame, random_steps: dict[str, float] | N
         row.update(diverged_alphas=alpha_list(diverged), max_episode_steps=cap, random_agent_steps=random_steps[env_id])
         if candidates:
             mean, alpha, half, n = min(candidates)
-            _, low, high, _ = bootstrap_ci(
-                _selected(t, env_id, hashing, m, alpha), bounds=possible_range(env_id, "eval_length_mean", cap)
-            )
+            steps = _selected(t, env_id, hashing, m, alpha)
+            _, low, high, _ = bootstrap_ci(steps, bounds=possible_range(env_id, "eval_length_mean", cap))
             row.update(alpha=alpha, steps_mean=mean, ci_low=low, ci_high=high, ci95=half, n=n, note="")
+            row.update(reached_goal=int((steps < cap).sum()))
         else:
             why = (
                 "every alpha diverged in some trial"
@@ -121,7 +122,7 @@ def figure2_performance(trials: pd.DataFrame, random_steps: dict[str, float] | N
             row.update(n=0, note=why)
         rows.append(row)
     order = {e: i for i, e in enumerate(FIGURE2_ENVS)}
-    out = pd.DataFrame(rows, columns=cols)
+    out = pd.DataFrame(rows, columns=cols).astype({"reached_goal": "Int64"})  # empty where there is no point
     out = out.sort_values(["env_id", "hashing", "m"], key=lambda c: c.map(order) if c.name == "env_id" else c)
     return out.reset_index(drop=True)
 

@@ -100,7 +100,8 @@ def summarize(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per configuration: counts, and mean / ci95 / n of each of ``METRICS``."""
     if runs.empty:
         return pd.DataFrame()
-    params = [c for c in runs.columns if c.startswith("params.") and c[7:] not in _NOT_CONFIG]
+    # Sorted: MLflow's column order varies from process to process, and a report should not.
+    params = sorted(c for c in runs.columns if c.startswith("params.") and c[7:] not in _NOT_CONFIG)
     # A run recorded before a setting existed ran with the value of that time (LEGACY_PARAMS, e.g. the
     # 0.01 trace cut-off), else with the setting's default; filling them in keeps old runs in their cell.
     defaults = {**trial_params(TrialConfig()), **LEGACY_PARAMS}
