@@ -561,3 +561,24 @@ def test_summary_columns_do_not_depend_on_the_stores_column_order(fig2_store):
     a, b = summarize(runs), summarize(reordered)
     assert list(a.columns) == list(b.columns)
     pd.testing.assert_frame_equal(a, b)
+
+
+def test_a_single_m_still_shows_its_methods_side_by_side_not_as_different_m():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sweep.report import style
+
+    fig, (one, many) = plt.subplots(1, 2)
+    for ax, ms in ((one, [100]), (many, [20, 1000])):
+        ax.set_xscale("log")
+        ax.scatter([m * 10**d for m in ms for d in (-0.03, 0.03)], [1.0] * (2 * len(ms)))
+    before = many.get_xlim()
+    style.widen_log_x(one, [100])
+    style.widen_log_x(many, [20, 1000])
+    lo, hi = np.log10(one.get_xlim())
+    assert hi - lo == pytest.approx(0.6) and (lo + hi) / 2 == pytest.approx(2.0)
+    assert many.get_xlim() == before  # 1.7 decades already: left as matplotlib fitted it
+    plt.close(fig)

@@ -258,6 +258,7 @@ def plot_performance(performance: pd.DataFrame, trials: pd.DataFrame, path: Path
                 color=c,
             )
         ax.set_xscale("log")
+        style.widen_log_x(ax, ms)
         ax.set_yscale("log")
         ax.set_ylim(0.6 * min(lowest + [level]), 1.6 * max(level, cap))
         plain = ticker.FuncFormatter(lambda v, _: f"{v:,.0f}")
@@ -340,6 +341,7 @@ def plot_divergence(divergence: pd.DataFrame, path: Path, name: str) -> Path:
                     label=style.method_label(hashing),
                 )
             ax.set_xscale("log")
+            style.widen_log_x(ax, ms)
             ax.set_ylim(-0.03, 1.03)
             ax.xaxis.set_major_locator(ticker.FixedLocator(ms))
             ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:,.0f}"))

@@ -123,6 +123,19 @@ def draw_trials(
     return drawn
 
 
+def widen_log_x(ax, ms: Sequence[float], decades: float = 0.6) -> None:
+    """Show at least ``decades`` of a log x axis around the m values.
+
+    The methods' columns at one m are a fixed fraction of a decade apart (``_DODGE``); fitted to a
+    single m (a part-run, ``sweep run --only m=...``), the axis would zoom in until the columns of
+    one m looked like points at different m.
+    """
+    lo, hi = math.log10(min(ms)), math.log10(max(ms))
+    if hi - lo < decades:
+        mid = (lo + hi) / 2.0
+        ax.set_xlim(10 ** (mid - decades / 2.0), 10 ** (mid + decades / 2.0))
+
+
 def draw_reference(ax, method: str, values: np.ndarray, bounds: tuple[float, float]) -> None:
     """A method that does not depend on m (``none``): its mean as a horizontal line, its interval a band."""
     mean, low, high, n = bootstrap_ci(values, bounds=bounds)
