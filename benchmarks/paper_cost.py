@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from sweep.spec import SpecError, load_spec
-    from sweep.tracking import Tracking, resolve_tracking_uri
+    from sweep.tracking import Tracking, finished, resolve_tracking_uri
 
     try:
         spec = load_spec(args.sweep)
@@ -63,11 +63,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     tr = Tracking(resolve_tracking_uri(args.tracking_uri))
 
-    def finished(name: str) -> list:
+    def finished_runs(name: str) -> list:
+        """The FINISHED run of each trial of sweep ``name``, as resume counts them."""
         exp = tr.experiment_id(name, create=False)
-        return [] if exp is None else [r for r in tr.trial_runs(exp) if r.info.status == "FINISHED"]
+        return [] if exp is None else list(finished(tr.trial_runs(exp)).values())
 
-    short_runs = finished(args.short)
+    short_runs = finished_runs(args.short)
     if not short_runs:
         print(f"error: no FINISHED trial of {args.short!r} in the store", file=sys.stderr)
         return 2
@@ -87,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         short = (int(p["episodes"]), int(p["eval_episodes"]))
         predicted[int(p["m"])].append(predicted_steps(m, r.data.tags.get("outcome") == "diverged", short, long))
     measured: dict[int, list[tuple[float, float]]] = collections.defaultdict(list)
-    for r in finished(spec.name):
+    for r in finished_runs(spec.name):
         measured[int(r.data.params["m"])].append((r.data.metrics["steps"], r.data.metrics.get("seconds", 0.0)))
     if not predicted:
         print(f"error: {args.short!r} has no trial of the methods and m of {spec.name!r}", file=sys.stderr)
