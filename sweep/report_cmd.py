@@ -36,7 +36,25 @@ def add_parser(subparsers) -> None:
     p.add_argument("sweep", metavar="NAME_OR_FILE", help="the sweep's name, or its sweep file")
     add_tracking_uri(p)
     p.add_argument("--out", default=None, help="output directory (default: reports/NAME)")
+    p.add_argument(
+        "--diverged-at-cap",
+        action="store_true",
+        help=(
+            "also write Figure 2 under a sensitivity reading that is not the paper's rule: every alpha "
+            "admissible, each diverged trial scored at the episode cap (DIR/performance_vs_m_diverged_at_cap"
+            ".png and .csv, DIR/comparison_diverged_at_cap.csv)"
+        ),
+    )
     p.set_defaults(func=main)
+
+
+def _comparison_text(comparison) -> str:
+    shown = ["env_id", "m", "method", "method_alpha", "method_steps", "baseline", "baseline_alpha"]
+    return (
+        comparison[shown + ["baseline_steps", "verdict"]]
+        .assign(p_value=comparison["p_value"].map(lambda p: f"{p:.3g}"))
+        .to_string(index=False)
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -56,7 +74,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     out = args.out or str(Path("reports") / slug(name))
     try:
-        rep = make_report(name, uri, out)
+        rep = make_report(name, uri, out, diverged_at_cap=args.diverged_at_cap)
     except TrackingError as err:
         print(f"sweep report: {err}", file=sys.stderr)
         return 2
@@ -71,12 +89,13 @@ def main(args: argparse.Namespace) -> int:
                 "\nFigure 2 (Sec. 4.2.1): evaluation steps to goal at each method's best never-diverged alpha "
                 "(selected by evaluation steps); two-sided Welch test at 95%"
             )
-            shown = ["env_id", "m", "method", "method_alpha", "method_steps", "baseline", "baseline_alpha"]
-            print(
-                rep.comparison[shown + ["baseline_steps", "verdict"]]
-                .assign(p_value=rep.comparison["p_value"].map(lambda p: f"{p:.3g}"))
-                .to_string(index=False)
-            )
+            print(_comparison_text(rep.comparison))
+            if not rep.comparison_at_cap.empty:
+                print(
+                    "\nFigure 2 under --diverged-at-cap (not the paper's rule): every alpha admissible, each "
+                    "diverged trial scored at the episode cap"
+                )
+                print(_comparison_text(rep.comparison_at_cap))
             for env_id, level in rep.performance.groupby("env_id", sort=False)["random_agent_steps"].first().items():
                 print(f"random agent on {env_id}: {level:.1f} steps (mean of 500 episodes)")
         if not rep.welch.empty:

@@ -404,6 +404,51 @@ def test_divergence_counts_every_diverged_trial_with_a_wilson_interval(fig2_stor
     assert {"report/divergence_vs_m.png", "report/divergence_vs_m.csv"} <= logged
 
 
+@pytest.mark.filterwarnings("ignore:Precision loss occurred:RuntimeWarning")  # scipy, on a constant side
+def test_diverged_at_cap_scores_diverged_trials_at_the_cap_beside_the_papers_rule(
+    fig2_store, fig2_report, tmp_path, capsys
+):
+    """``--diverged-at-cap``: every alpha admissible, a diverged trial counted as the cap; the paper's
+    files are written unchanged beside it."""
+    spec, uri, planted, parent = fig2_store
+    _, paper_out = fig2_report
+    out = tmp_path / "rep"
+    assert main(["report", spec.name, "--tracking-uri", uri, "--out", str(out), "--diverged-at-cap"]) == 0
+    printed = capsys.readouterr().out
+    assert "--diverged-at-cap (not the paper's rule)" in printed
+    for f in ("performance_vs_m.csv", "comparison.csv", "divergence_vs_m.csv"):
+        assert (out / f).read_bytes() == (paper_out / f).read_bytes()
+    perf = pd.read_csv(out / "performance_vs_m_diverged_at_cap.csv")
+    cap = 5000.0
+    assert (perf["max_episode_steps"] == cap).all()
+    # The rule computed on the planted values: the lowest mean over all alphas, diverged trials at the cap.
+    want = {}
+    for (env, h, m, alpha), trials in planted.items():
+        steps = np.asarray([cap if d else s for _, s, d in trials], dtype=float)
+        best = want.get((env, h, m))
+        if best is None or (steps.mean(), alpha) < (best[1].mean(), best[0]):
+            want[(env, h, m)] = (alpha, steps)
+    assert len(perf) == len(want) == 12
+    for row in perf.itertuples():
+        alpha, steps = want[(row.env_id, row.hashing, int(row.m))]
+        assert (row.alpha, row.n) == (alpha, steps.size)
+        assert row.steps_mean == pytest.approx(steps.mean(), rel=1e-12)
+        assert row.reached_goal == int((steps < cap).sum())
+        assert "not the paper's rule" in row.selected_by
+    # Standard hashing at Mountain Car's m = 20 has no point under the paper's rule, and one here.
+    std20 = perf.set_index(["env_id", "hashing", "m"]).loc[("MountainCar-v0", "standard", 20)]
+    assert std20["diverged_alphas"] == "[0.1, 0.5]" and std20["steps_mean"] > 1000
+    comp = pd.read_csv(out / "comparison_diverged_at_cap.csv")
+    assert len(comp) == 6 and "not tested" not in set(comp["verdict"])
+    for row in comp.itertuples():
+        tow, std = want[(row.env_id, "tug_of_war", row.m)][1], want[(row.env_id, "standard", row.m)][1]
+        assert row.p_value == pytest.approx(stats.ttest_ind(tow, std, equal_var=False).pvalue, rel=1e-9)
+    assert (out / "performance_vs_m_diverged_at_cap.png").stat().st_size > 20_000
+    logged = {f.path for f in Tracking(uri).client.list_artifacts(parent, "report")}
+    assert {"report/performance_vs_m_diverged_at_cap.csv", "report/comparison_diverged_at_cap.csv"} <= logged
+    assert not (paper_out / "performance_vs_m_diverged_at_cap.csv").exists()
+
+
 # ------------------------------------- honest figures: bimodal outcomes, dependent_sign, one colour per method
 
 DEP_SWEEP = """\

@@ -43,6 +43,8 @@ class Report:
     performance: pd.DataFrame = field(default_factory=pd.DataFrame)
     comparison: pd.DataFrame = field(default_factory=pd.DataFrame)
     divergence: pd.DataFrame = field(default_factory=pd.DataFrame)
+    performance_at_cap: pd.DataFrame = field(default_factory=pd.DataFrame)
+    comparison_at_cap: pd.DataFrame = field(default_factory=pd.DataFrame)
     scores: pd.DataFrame = field(default_factory=pd.DataFrame)
     alpha_selection: pd.DataFrame = field(default_factory=pd.DataFrame)
     welch: pd.DataFrame = field(default_factory=pd.DataFrame)
@@ -50,7 +52,7 @@ class Report:
     notes: list[str] = field(default_factory=list)
 
 
-def make_report(name: str, uri: str, out_dir: str | Path) -> Report:
+def make_report(name: str, uri: str, out_dir: str | Path, diverged_at_cap: bool = False) -> Report:
     """Write the report of sweep ``name`` to ``out_dir`` and log every file on its parent run (``report/``).
 
     Always: ``summary.csv``, ``best_alpha.csv``, ``trials.csv`` and ``final_score_vs_m-ENV.png``.  For Mountain Car
@@ -60,6 +62,10 @@ def make_report(name: str, uri: str, out_dir: str | Path) -> Report:
     ``score_distribution.csv``, ``score_distribution.png``, ``welch.csv`` and ``welch_games.csv``,
     plus ``alpha_selection.csv`` when a (hashing, m) was run at several alphas; the cross-game
     analysis then uses the selected alpha of each (hashing, m).
+
+    ``diverged_at_cap`` adds Figure 2 under ``AT_CAP_RULE`` (every alpha admissible, a diverged
+    trial scored at the episode cap), beside the paper's and under other names:
+    ``performance_vs_m_diverged_at_cap.csv`` / ``.png`` and ``comparison_diverged_at_cap.csv``.
     """
     runs, exp = load_runs(uri, name)
     table = summarize(runs)
@@ -100,6 +106,18 @@ def make_report(name: str, uri: str, out_dir: str | Path) -> Report:
             files.append(out / f)
         files.append(plot_performance(rep.performance, trials, out / "performance_vs_m.png", name))
         files.append(plot_divergence(rep.divergence, out / "divergence_vs_m.png", name))
+        if diverged_at_cap:
+            levels = dict(zip(rep.performance["env_id"], rep.performance["random_agent_steps"], strict=True))
+            rep.performance_at_cap = figure2_performance(trials, levels, at_cap=True)
+            rep.comparison_at_cap = figure2_comparison(trials, rep.performance_at_cap)
+            for f, df in (
+                ("performance_vs_m_diverged_at_cap.csv", rep.performance_at_cap),
+                ("comparison_diverged_at_cap.csv", rep.comparison_at_cap),
+            ):
+                df.to_csv(out / f, index=False)
+                files.append(out / f)
+            png = out / "performance_vs_m_diverged_at_cap.png"
+            files.append(plot_performance(rep.performance_at_cap, trials, png, name))
         for r in rep.performance[rep.performance["note"] != ""].itertuples():
             rep.notes.append(f"Figure 2, {r.env_id}, {r.hashing}, m={r.m}: no point, {r.note} (alphas {r.alphas})")
 

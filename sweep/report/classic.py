@@ -27,7 +27,9 @@ __all__ = [
     "FIGURE2_ENVS",
     "PAIRS",
     "STEPS_RULE",
+    "AT_CAP_RULE",
     "random_agent_steps",
+    "score_diverged_at_cap",
     "figure2_performance",
     "figure2_comparison",
     "figure2_divergence",
@@ -40,6 +42,34 @@ FIGURE2_ENVS = tuple(COMPILED)  # the environments with compiled dynamics: Mount
 
 STEPS_RULE = "lowest mean eval_length_mean (evaluation steps) among never-diverged alphas"
 """How Figure 2 selects: the paper's rule applied to the measure Figure 2 reports."""
+
+AT_CAP_RULE = (
+    "lowest mean eval_length_mean (evaluation steps) among all alphas, each diverged trial scored at the "
+    "episode cap (a sensitivity reading, not the paper's rule)"
+)
+"""``sweep report --diverged-at-cap``: no alpha is disqualified; a diverged trial counts as the worst
+possible outcome instead.  It asks whether the paper's rule, which turns one diverged trial in 100
+into a missing point, decides a comparison."""
+
+
+def score_diverged_at_cap(trials: pd.DataFrame) -> pd.DataFrame:
+    """A copy of ``trials`` in which each diverged trial's ``eval_length_mean`` is its episode cap.
+
+    A diverged trial has no evaluation (its weights are not finite); the cap is the most steps an
+    evaluation episode can take, so this scores it as a policy that never reaches the goal.
+    """
+    out = trials.copy()
+    hit = out["outcome"] == "diverged"
+    out["eval_length_mean"] = out["eval_length_mean"].astype(float)
+    out.loc[hit, "eval_length_mean"] = out.loc[hit, "max_episode_steps"].astype(float)
+    return out
+
+
+def _scored(trials: pd.DataFrame, performance: pd.DataFrame) -> pd.DataFrame:
+    """The trials as the performance table scored them (its ``selected_by`` names the rule)."""
+    if len(performance) and (performance["selected_by"] == AT_CAP_RULE).all():
+        return score_diverged_at_cap(trials)
+    return trials
 
 
 def random_agent_steps(env_id: str, max_episode_steps: int = 5000, env_kwargs: dict | None = None) -> float:
@@ -64,7 +94,9 @@ def _selected(trials: pd.DataFrame, env_id: str, hashing: str, m: int, alpha: fl
     return sel["eval_length_mean"].dropna().to_numpy(dtype=np.float64)
 
 
-def figure2_performance(trials: pd.DataFrame, random_steps: dict[str, float] | None = None) -> pd.DataFrame:
+def figure2_performance(
+    trials: pd.DataFrame, random_steps: dict[str, float] | None = None, at_cap: bool = False
+) -> pd.DataFrame:
     """Figure 2's points: per (env_id, hashing, m), the paper's alpha and its steps to goal (Sec. 4.2.1).
 
     The paper's rule: "for each domain and each hashing method we performed a parameter sweep over
@@ -77,6 +109,9 @@ def figure2_performance(trials: pd.DataFrame, random_steps: dict[str, float] | N
 
     :param trials: ``trial_values`` of the runs (other environments are ignored).
     :param random_steps: ``env_id -> random_agent_steps``; computed when not given.
+    :param at_cap: select by ``AT_CAP_RULE`` instead: every alpha is admissible and each diverged
+        trial is scored at the episode cap (``score_diverged_at_cap``); ``diverged_alphas`` then lists
+        the alphas with a diverged trial, none of them disqualified.
     :returns: columns ``env_id``, ``hashing``, ``m``, ``alpha``, ``selected_by``, ``steps_mean`` (mean
         over the trials of ``eval_length_mean``), ``ci_low`` and ``ci_high`` (the percentile-bootstrap
         95% interval, within [0, the episode cap]: what the figure draws), ``ci95`` (Student-t
@@ -89,6 +124,9 @@ def figure2_performance(trials: pd.DataFrame, random_steps: dict[str, float] | N
     t = trials[trials["env_id"].isin(FIGURE2_ENVS)]
     if t.empty:
         return pd.DataFrame(columns=cols)
+    if at_cap:
+        t = score_diverged_at_cap(t)
+    rule = AT_CAP_RULE if at_cap else STEPS_RULE
     random_steps = dict(random_steps or {})
     rows = []
     for (env_id, hashing, m), g in t.groupby(["env_id", "hashing", "m"], sort=True):
@@ -99,12 +137,13 @@ def figure2_performance(trials: pd.DataFrame, random_steps: dict[str, float] | N
         for alpha, a in g.groupby("alpha", sort=True):
             if (a["outcome"] == "diverged").any():
                 diverged.append(alpha)
-                continue
+                if not at_cap:
+                    continue
             mean, half, n = mean_ci(a["eval_length_mean"].tolist())
             if n:
                 candidates.append((mean, alpha, half, n))
         alphas = sorted(g["alpha"].unique())
-        row = dict(env_id=env_id, hashing=hashing, m=int(m), alphas=alpha_list(alphas), selected_by=STEPS_RULE)
+        row = dict(env_id=env_id, hashing=hashing, m=int(m), alphas=alpha_list(alphas), selected_by=rule)
         row.update(diverged_alphas=alpha_list(diverged), max_episode_steps=cap, random_agent_steps=random_steps[env_id])
         if candidates:
             mean, alpha, half, n = min(candidates)
@@ -145,6 +184,7 @@ def figure2_comparison(trials: pd.DataFrame, performance: pd.DataFrame, level: f
     cols = ["env_id", "m", "method", "baseline", "method_steps", "baseline_steps", "verdict", "p_value"]
     cols += ["method_alpha", "baseline_alpha", "method_n", "baseline_n", "t", "note"]
     rows = []
+    trials = _scored(trials, performance)
     for env_id in dict.fromkeys(performance["env_id"]):
         perf = performance[performance["env_id"] == env_id]
         present = set(perf["hashing"])
@@ -193,7 +233,8 @@ def plot_performance(performance: pd.DataFrame, trials: pd.DataFrame, path: Path
     a gap in its line, marked with an x at the bottom of the panel.  The random agent and the
     episode cap are horizontal lines.  The y-axis is logarithmic because the random agent (about
     4,900 steps on Mountain Car, mostly capped episodes) lies an order of magnitude above the
-    learners.  The selected alphas are written under the axis, one row per method.
+    learners.  The selected alphas are written under the axis, one row per method.  A table made
+    with ``at_cap`` draws its diverged trials at the cap, and its title says so.
     """
     import matplotlib
 
@@ -202,6 +243,8 @@ def plot_performance(performance: pd.DataFrame, trials: pd.DataFrame, path: Path
     from matplotlib import ticker
 
     envs = list(dict.fromkeys(performance["env_id"]))
+    at_cap = len(performance) > 0 and (performance["selected_by"] == AT_CAP_RULE).all()
+    trials = _scored(trials, performance)
     fig, axes = plt.subplots(1, len(envs), figsize=(6.6 * len(envs), 4.8), squeeze=False)
     for ax, env_id in zip(axes[0], envs, strict=True):
         g = performance[performance["env_id"] == env_id]
@@ -275,9 +318,13 @@ def plot_performance(performance: pd.DataFrame, trials: pd.DataFrame, path: Path
         style.alpha_strip(ax, strip)
     style.shared_legend(fig, axes[0])
     # Two lines, so that long sweep names fit over a single panel.
+    rule = (
+        "best by mean evaluation steps, a diverged trial counted at the cap (not the paper's rule)"
+        if at_cap
+        else "best never-diverged by mean evaluation steps"
+    )
     fig.suptitle(
-        f"{name}\nα per (method, m): best never-diverged by mean evaluation steps; "
-        "dots: trials; bars: bootstrap 95% CI",
+        f"{name}\nα per (method, m): {rule}; dots: trials; bars: bootstrap 95% CI",
         fontsize=9,
     )
     fig.tight_layout()
