@@ -65,11 +65,14 @@ def score_diverged_at_cap(trials: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def _at_cap(performance: pd.DataFrame) -> bool:
+    """Whether the performance table was selected by ``AT_CAP_RULE`` (its ``selected_by`` names the rule)."""
+    return len(performance) > 0 and bool((performance["selected_by"] == AT_CAP_RULE).all())
+
+
 def _scored(trials: pd.DataFrame, performance: pd.DataFrame) -> pd.DataFrame:
-    """The trials as the performance table scored them (its ``selected_by`` names the rule)."""
-    if len(performance) and (performance["selected_by"] == AT_CAP_RULE).all():
-        return score_diverged_at_cap(trials)
-    return trials
+    """The trials as the performance table scored them."""
+    return score_diverged_at_cap(trials) if _at_cap(performance) else trials
 
 
 def random_agent_steps(env_id: str, max_episode_steps: int = 5000, env_kwargs: dict | None = None) -> float:
@@ -243,7 +246,7 @@ def plot_performance(performance: pd.DataFrame, trials: pd.DataFrame, path: Path
     from matplotlib import ticker
 
     envs = list(dict.fromkeys(performance["env_id"]))
-    at_cap = len(performance) > 0 and (performance["selected_by"] == AT_CAP_RULE).all()
+    at_cap = _at_cap(performance)
     trials = _scored(trials, performance)
     fig, axes = plt.subplots(1, len(envs), figsize=(6.6 * len(envs), 4.8), squeeze=False)
     for ax, env_id in zip(axes[0], envs, strict=True):
