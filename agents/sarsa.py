@@ -56,6 +56,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from agents.table import TABULATE_LIMIT, table_size, tabulated_keys
 from features.hashing import Hasher, bucket, sign
 
 __all__ = [
@@ -82,7 +83,6 @@ __all__ = [
     "hash_features",
 ]
 
-TABULATE_LIMIT = 1 << 22
 DIVERGENCE_LIMIT = 1e9
 ORIGIN_SPAN = float(1 << 12)
 """The origin of the deferred update moves once c^-(t - origin) exceeds this (2^12: every 79 steps at c = 0.9).
@@ -710,7 +710,7 @@ def make_agent_state(
     table then has ``n_actions`` more weights, after the hashed ones, and phi~(s, a) one more entry.
     """
     shared = LAYOUT_CODES[layout] == 1
-    size = int(hasher.m) * (1 if shared else int(n_actions)) + (int(n_actions) if action_bias else 0)
+    size = table_size(hasher.m, n_actions, layout, action_bias)
     max_active += 1 if action_bias else 0
     status = np.zeros(1, dtype=STATUS)
     status[0]["scale"] = status[0]["unscale"] = 1.0
@@ -801,8 +801,7 @@ class SarsaAgent:
     ) -> None:
         self.hasher = hasher
         self.n_actions = int(n_actions)
-        n_keys = None if n_state_features is None else n_state_features * (n_actions if layout == "shared" else 1)
-        self.hsh = tabulate(hasher, n_keys if n_keys is not None and n_keys <= TABULATE_LIMIT else 0)
+        self.hsh = tabulate(hasher, tabulated_keys(n_state_features, n_actions, layout))
         self.state = make_agent_state(
             n_actions,
             hasher,

@@ -40,7 +40,8 @@ from envs.dynamics import ACROBOT, MOUNTAIN_CAR
 from features.tiles import tile_ids
 from trials.config import TrialConfig
 from trials.loops import run_episodes
-from trials.trial import build, run_trial
+from trials.plan import plan_trial
+from trials.trial import make_hasher, make_tile_coder, run_trial
 
 METHODS = ("standard", "tug_of_war")
 ENVS = {"MountainCar-v0": MOUNTAIN_CAR, "Acrobot-v1": ACROBOT}
@@ -65,8 +66,9 @@ def _trial_rate(env_id: str, hashing: str, seconds: float, **kw) -> float:
 
 def _minimal_rate(hashing: str, seconds: float) -> float:
     """Steps per CPU second of the minimal independent kernel (``benchmarks.minimal_kernel``)."""
-    _, coder, hasher, _ = build(_config("MountainCar-v0", hashing))
-    keys = np.arange(coder.n_features, dtype=np.int64)
+    plan = plan_trial(_config("MountainCar-v0", hashing))
+    hasher = make_hasher(plan)
+    keys = np.arange(plan.n_state_features, dtype=np.int64)
     buckets, signs = hasher.buckets(keys), hasher.signs(keys).astype(np.float64)
     episodes = 20
     while True:
@@ -209,10 +211,11 @@ def _stage_loop(
 
 
 def _agent(env_id: str, hashing: str):
-    spec, coder, hasher, _ = build(_config(env_id, hashing))
+    plan = plan_trial(_config(env_id, hashing))
+    spec, coder = plan.env, make_tile_coder(plan)
     agent = SarsaAgent(
         spec.n_actions,
-        hasher,
+        make_hasher(plan),
         coder.tilings,
         seed=1,
         alpha=0.1,

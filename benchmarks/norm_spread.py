@@ -34,7 +34,8 @@ import numpy as np
 
 from features.hashing import Hasher
 from trials.config import TrialConfig, derive_seed
-from trials.trial import build, run_trial
+from trials.plan import plan_trial
+from trials.trial import make_hasher, make_tile_coder, run_trial
 
 ROOT_SEED = 2012
 GRID = 200  # states per dimension of the Mountain Car box whose feature sets are normed
@@ -77,15 +78,16 @@ def spread(k: int, m: int, functions: int, sets: int, seed: int) -> dict:
 
 def state_feature_sets(config: TrialConfig) -> tuple[np.ndarray, int]:
     """The distinct active-feature sets [R, k] of a GRID x GRID grid over the tiled box, and |A|."""
-    spec, coder, _, _ = build(config)
+    plan = plan_trial(config)
+    coder = make_tile_coder(plan)
     axes = [np.linspace(lo, hi, GRID) for lo, hi in zip(coder.low, coder.high, strict=True)]
     xs = np.stack(np.meshgrid(*axes), -1).reshape(-1, len(axes))
-    return np.unique(coder.ids_batch(xs), axis=0), spec.n_actions
+    return np.unique(coder.ids_batch(xs), axis=0), plan.n_actions
 
 
 def trial_norms(config: TrialConfig, sets: np.ndarray, n_actions: int) -> tuple[float, float]:
     """(max, mean) of ||phi~(s, a)||^2 / k over the grid's feature sets and every action, for this trial's h."""
-    _, _, hasher, _ = build(config)
+    hasher = make_hasher(plan_trial(config))
     if config.layout == "per_action":
         v = norms_over_k(hasher, sets)  # the key is the state feature; the action picks a table
     else:

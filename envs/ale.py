@@ -15,21 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.ale_protocols import PROTOCOLS, is_atari
 from envs.avatar import AvatarLocator
 from envs.errors import EnvError
 from features import atari as fa
 
 __all__ = ["PROTOCOLS", "is_atari", "rom_name", "make_ale", "ale_for_rom", "AtariEpisodes"]
-
-PROTOCOLS = {
-    "paper": dict(frame_skip=5, repeat_action_probability=0.0, max_episode_frames=18_000),
-    "machado2018": dict(frame_skip=5, repeat_action_probability=0.25, max_episode_frames=18_000),
-}
-
-
-def is_atari(env_id: str) -> bool:
-    """True for the ALE's gymnasium ids (``ALE/<Game>-v5``)."""
-    return env_id.startswith("ALE/")
 
 
 def rom_name(env_id: str) -> str:

@@ -14,7 +14,8 @@ Protocol:
 
 Memory: under ``layout="shared"`` (the paper's eq. 3 read literally, and the default of ``sweep bias``)
 the action is hashed into the key and the whole agent has m weights; under ``"per_action"`` each
-action has its own table of m, so m x |A| weights.
+action has its own table of m, so m x |A| weights.  Each replay takes the ``trials.plan.TrialPlan`` of
+its table (``replay_plan``), which says its m and its size, as a trial's does.
 
 The replay is SARSA(0) written out in ``_replay`` (theta <- theta + (alpha / k) delta phi~), in the
 same floating-point order as the agent's own update, so that the full-vector replay at the
@@ -31,13 +32,21 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from agents.sarsa import SarsaAgent
 from envs.registry import make_env, observe, reset
-from features.hashing import DEPENDENT_SIGN, MERSENNE_P, STANDARD, TUG_OF_WAR, Hasher, bucket, sign, with_modulus
+from features.hashing import DEPENDENT_SIGN, MERSENNE_P, STANDARD, TUG_OF_WAR, bucket, sign, with_modulus
 from trials.config import TrialConfig, derive_seed
-from trials.trial import build
+from trials.plan import TrialPlan, plan_trial
+from trials.trial import make_agent, make_hasher, make_tile_coder
 
-__all__ = ["Trajectory", "generate_trajectory", "full_vector_values", "chunk_params", "bias_sums", "BIAS_METHODS"]
+__all__ = [
+    "Trajectory",
+    "generate_trajectory",
+    "replay_plan",
+    "full_vector_values",
+    "chunk_params",
+    "bias_sums",
+    "BIAS_METHODS",
+]
 
 # the order of the method axis of every sums array below
 BIAS_METHODS = ("standard", "tug_of_war", "dependent_sign")
@@ -50,6 +59,7 @@ class Trajectory:
 
     ``terminal[t]`` means s_{t+1} was terminal; row t+1 then holds the next episode's start state.
     ``q`` [T] is the generating full-vector agent's Q(s_t, a_t) before its update at step t.
+    ``env_id`` and ``env_kwargs`` name the environment, for the plans of its replays (``replay_plan``).
     """
 
     ids: np.ndarray
@@ -59,6 +69,8 @@ class Trajectory:
     q: np.ndarray
     n_actions: int
     n_features: int
+    env_id: str
+    env_kwargs: dict
 
     @property
     def steps(self) -> int:
@@ -92,17 +104,8 @@ def generate_trajectory(
         env_kwargs=env_kwargs or {},
         max_episode_steps=steps + 1,
     )
-    spec, coder, hasher, _ = build(config)
-    agent = SarsaAgent(
-        spec.n_actions,
-        hasher,
-        coder.tilings,
-        seed=derive_seed(seed, "agent"),
-        alpha=alpha,
-        gamma=gamma,
-        lambda_=0.0,
-        epsilon=epsilon,
-    )
+    plan = plan_trial(config)
+    spec, coder, agent = plan.env, make_tile_coder(plan), make_agent(plan)
     env = make_env(spec, config.max_episode_steps)
     ids = np.zeros((steps + 1, coder.tilings), dtype=np.int64)
     actions = np.zeros(steps + 1, dtype=np.int64)
@@ -126,7 +129,33 @@ def generate_trajectory(
             ids[t + 1] = coder.ids(observe(spec, obs))
             actions[t + 1] = agent.step(float(r), ids[t + 1])
     env.close()
-    return Trajectory(ids, actions, rewards, terminal, q, spec.n_actions, coder.n_features)
+    return Trajectory(
+        ids, actions, rewards, terminal, q, plan.n_actions, plan.n_state_features, env_id, config.env_kwargs
+    )
+
+
+def replay_plan(traj: Trajectory, layout: str, alpha: float, gamma: float, m: int | None = None) -> TrialPlan:
+    """The plan of a SARSA(0) replay along ``traj``: the full vector (``m`` None) or a hashed table of m
+    (per action, or in all), under ``layout``, at step size ``alpha`` and discount ``gamma``.
+
+    A hashed plan is planned as ``standard``: the three methods of a replay share h, and so their table.
+    """
+    table = {} if m is None else {"m": m}  # the full vector's m is its number of keys, whatever m says
+    config = TrialConfig(
+        env_id=traj.env_id,
+        env_kwargs=traj.env_kwargs,
+        hashing="none" if m is None else "standard",
+        layout=layout,
+        alpha=alpha,
+        gamma=gamma,
+        lambda_=0.0,
+        path="generic",
+        **table,
+    )
+    plan = plan_trial(config)
+    if (plan.n_actions, plan.n_state_features) != (traj.n_actions, traj.n_features):
+        raise ValueError(f"{traj.env_id}: the plan's features do not match the trajectory's")
+    return plan
 
 
 def chunk_params(seed: int, chunk: int, count: int) -> np.ndarray:
@@ -182,24 +211,37 @@ def _hashed_trajectory(local_ids, actions, key_b, key_s, per_action, n_actions, 
 
 @nb.njit(cache=True, parallel=True)
 def bias_sums(
-    params, local_ids, uniq, actions, rewards, terminal, q_full, n_actions, m, per_action, alpha, gamma, n_blocks
+    params,
+    local_ids,
+    uniq,
+    actions,
+    rewards,
+    terminal,
+    q_full,
+    n_actions,
+    m,
+    table_weights,
+    per_action,
+    alpha,
+    gamma,
+    n_blocks,
 ):
     """Sums over hash functions of (Q^ - Q) and (Q^ - Q)^2 per step: float64[3 methods, 2, T].
 
     The methods are ``BIAS_METHODS``: standard, tug-of-war and dependent-sign hashing, all three with
-    each row of ``params`` as h (tug-of-war adds that row's independent xi).
+    each row of ``params`` as h (tug-of-war adds that row's independent xi).  ``table_weights`` is the
+    size of the replay's table (``TrialPlan.table_weights``).
     """
     T = rewards.shape[0]
     H = params.shape[0]
     n_keys = uniq.shape[0] * (1 if per_action else n_actions)
     partial = np.zeros((n_blocks, 3, 2, T))
     for blk in nb.prange(n_blocks):
-        size = m * (n_actions if per_action else 1)
         key_b = np.empty(n_keys, dtype=np.int64)
         key_s = np.empty((3, n_keys), dtype=np.float64)
         idx = np.empty(local_ids.shape, dtype=np.int64)
         sgn = np.empty(local_ids.shape, dtype=np.float64)
-        theta = np.zeros(size)
+        theta = np.zeros(table_weights)
         q_hat = np.empty(T, dtype=np.float64)
         for i in range(blk, H, n_blocks):
             for u in range(n_keys):
@@ -224,24 +266,26 @@ def localise(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     return uniq.astype(np.int64), inverse.reshape(traj.ids.shape).astype(np.int64)
 
 
-def full_vector_values(traj: Trajectory, alpha: float, gamma: float, per_action: bool = True) -> np.ndarray:
-    """Q(s_t, a_t) of the full-vector SARSA(0) run along the trajectory at step size ``alpha``, via ``_replay``.
+def full_vector_values(traj: Trajectory, plan: TrialPlan) -> np.ndarray:
+    """Q(s_t, a_t) of the full-vector SARSA(0) run along the trajectory, via ``_replay``.
 
-    The full vector has no collisions, so the layout changes only where its weights sit, not the values.
+    ``plan`` is the full vector's ``replay_plan`` (its layout, alpha and gamma).  The full vector has no
+    collisions, so the layout changes only where its weights sit, not the values.
     """
+    if plan.hashing != "none":
+        raise ValueError(f"the full-vector replay takes a plan of hashing none; got {plan.hashing}")
     uniq, local = localise(traj)
-    n = traj.n_features
-    m = n if per_action else n * traj.n_actions
+    per_action = plan.layout == "per_action"
     keys = uniq if per_action else (uniq[:, None] * traj.n_actions + np.arange(traj.n_actions)).reshape(-1)
-    key_b = Hasher("none", m, 0).buckets(keys)
+    key_b = make_hasher(plan).buckets(keys)
     idx = np.empty(local.shape, dtype=np.int64)
     sgn = np.empty(local.shape, dtype=np.float64)
     _hashed_trajectory(local, traj.actions, key_b, np.ones(key_b.shape[0]), per_action, traj.n_actions, idx, sgn)
     q = np.zeros(traj.steps)
     _replay(
-        np.zeros(m * (traj.n_actions if per_action else 1)),
-        float(alpha),
-        float(gamma),
+        np.zeros(plan.table_weights),
+        float(plan.config.alpha),
+        float(plan.config.gamma),
         idx,
         sgn,
         traj.rewards,
@@ -253,20 +297,22 @@ def full_vector_values(traj: Trajectory, alpha: float, gamma: float, per_action:
 
 def run_chunk(
     traj: Trajectory,
+    plan: TrialPlan,
     seed: int,
     chunk: int,
     count: int,
-    m: int,
-    alpha: float,
-    gamma: float,
     q_full: np.ndarray,
-    per_action: bool = True,
     threads: int | None = None,
 ) -> np.ndarray:
-    """Sums for hash functions [chunk * CHUNK, chunk * CHUNK + count): float64[3 methods, 2, T]."""
+    """Sums for hash functions [chunk * CHUNK, chunk * CHUNK + count): float64[3 methods, 2, T].
+
+    ``plan`` is the hashed ``replay_plan`` (m, layout, alpha, gamma); ``seed`` draws the hash functions.
+    """
+    if plan.hashing == "none":
+        raise ValueError("the hashed replays take a plan of a hashed table; got hashing none")
     uniq, local = localise(traj)
     n_blocks = max(1, min(count, (threads or nb.get_num_threads()) * 4))
-    params = with_modulus(chunk_params(seed, chunk, count), m)
+    params = with_modulus(chunk_params(seed, chunk, count), plan.m)
     return bias_sums(
         params,
         local,
@@ -276,9 +322,10 @@ def run_chunk(
         traj.terminal,
         q_full,
         traj.n_actions,
-        m,
-        per_action,
-        alpha,
-        gamma,
+        plan.m,
+        plan.table_weights,
+        plan.layout == "per_action",
+        float(plan.config.alpha),
+        float(plan.config.gamma),
         n_blocks,
     )

@@ -42,6 +42,8 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
+from features.methods import MERSENNE_P, METHODS
+
 __all__ = [
     "METHODS",
     "METHOD_CODES",
@@ -58,8 +60,6 @@ __all__ = [
     "signs_array",
 ]
 
-MERSENNE_P = (1 << 61) - 1
-METHODS = ("none", "standard", "tug_of_war", "dependent_sign")
 METHOD_CODES = {name: code for code, name in enumerate(METHODS)}
 NONE, STANDARD, TUG_OF_WAR, DEPENDENT_SIGN = range(4)
 

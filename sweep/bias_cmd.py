@@ -30,9 +30,18 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.bias import BIAS_METHODS, CHUNK, Trajectory, full_vector_values, generate_trajectory, run_chunk
+from experiments.bias import (
+    BIAS_METHODS,
+    CHUNK,
+    Trajectory,
+    full_vector_values,
+    generate_trajectory,
+    replay_plan,
+    run_chunk,
+)
 from sweep.cli import add_tracking_uri, tracking_uri_or_fail
 from trials.config import ConfigError
+from trials.plan import TrialPlan
 
 BIAS_ENVS = ("MountainCar-v0", "Acrobot-v1", "AcrobotBook-v0")  # Figure 1's environments
 
@@ -93,10 +102,11 @@ def _validate(args: argparse.Namespace) -> None:
             args._parser.error(f"{flag}: {reason}")
 
 
-def compute(traj: Trajectory, q_full: np.ndarray, args: argparse.Namespace, progress=None) -> np.ndarray:
-    """Sums [3 methods, 2, T] over all hash functions, chunk by chunk, locally or on Ray."""
-    per_action = args.layout == "per_action"
-    alpha = _replay_alpha(args)
+def compute(
+    traj: Trajectory, plan: TrialPlan, q_full: np.ndarray, args: argparse.Namespace, progress=None
+) -> np.ndarray:
+    """Sums [3 methods, 2, T] over all hash functions of the hashed replay ``plan``, chunk by chunk, locally or
+    on Ray."""
     n_chunks = (args.hash_functions + CHUNK - 1) // CHUNK
     chunks = [(c, min(CHUNK, args.hash_functions - c * CHUNK)) for c in range(n_chunks)]
     total = np.zeros((len(BIAS_METHODS), 2, traj.steps))
@@ -107,10 +117,8 @@ def compute(traj: Trajectory, q_full: np.ndarray, args: argparse.Namespace, prog
         if not ray.is_initialized():
             ray.init(address=args.address, log_to_driver=False)
         task = ray.remote(num_cpus=1)(_ray_chunk)
-        traj_ref, q_ref = ray.put(traj), ray.put(q_full)
-        pending = {
-            task.remote(traj_ref, args.seed, c, n, args.m, alpha, args.gamma, q_ref, per_action): n for c, n in chunks
-        }
+        traj_ref, plan_ref, q_ref = ray.put(traj), ray.put(plan), ray.put(q_full)
+        pending = {task.remote(traj_ref, plan_ref, args.seed, c, n, q_ref): n for c, n in chunks}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             total += ray.get(ready[0])
@@ -119,7 +127,7 @@ def compute(traj: Trajectory, q_full: np.ndarray, args: argparse.Namespace, prog
                 progress(done, args.hash_functions)
         return total
     for c, n in chunks:
-        total += run_chunk(traj, args.seed, c, n, args.m, alpha, args.gamma, q_full, per_action)
+        total += run_chunk(traj, plan, args.seed, c, n, q_full)
         done += n
         if progress:
             progress(done, args.hash_functions)
@@ -132,11 +140,11 @@ def _replay_alpha(args: argparse.Namespace) -> float:
     return args.alpha if value is None else value
 
 
-def _ray_chunk(traj, seed, chunk, count, m, alpha, gamma, q_full, per_action):
+def _ray_chunk(traj, plan, seed, chunk, count, q_full):
     import numba
 
     numba.set_num_threads(1)  # one Ray CPU per task
-    return run_chunk(traj, seed, chunk, count, m, alpha, gamma, q_full, per_action, threads=1)
+    return run_chunk(traj, plan, seed, chunk, count, q_full, threads=1)
 
 
 def to_frame(sums: np.ndarray, n: int):
@@ -210,16 +218,18 @@ def run(args: argparse.Namespace) -> int:
         traj = generate_trajectory(
             args.env, args.steps, alpha=args.alpha, gamma=args.gamma, epsilon=args.epsilon, seed=args.seed
         )
+        full = replay_plan(traj, args.layout, _replay_alpha(args), args.gamma)
+        hashed = replay_plan(traj, args.layout, _replay_alpha(args), args.gamma, m=args.m)
     except ConfigError as err:
         args._parser.error(f"--{err.key}: {err.reason}")
-    q_full = full_vector_values(traj, _replay_alpha(args), args.gamma, args.layout == "per_action")
+    q_full = full_vector_values(traj, full)
 
     def progress(done: int, total: int) -> None:
         rate = done / max(time.perf_counter() - t0, 1e-9)
         sys.stderr.write(f"\r{done:,}/{total:,} hash functions  {rate:,.0f}/s  ETA {(total - done) / rate:.0f}s")
         sys.stderr.flush()
 
-    sums = compute(traj, q_full, args, progress)
+    sums = compute(traj, hashed, q_full, args, progress)
     sys.stderr.write("\n")
     frame = to_frame(sums, args.hash_functions)
     frame.to_csv(out / "bias.csv", index=False)
@@ -237,7 +247,7 @@ def run(args: argparse.Namespace) -> int:
         "steps": args.steps,
         "m": args.m,
         "layout": args.layout,
-        "weights": args.m * (1 if args.layout == "shared" else traj.n_actions),
+        "weights": hashed.table_weights,
         "alpha": args.alpha,
         "replay_alpha": _replay_alpha(args),
         "seconds": round(time.perf_counter() - t0, 2),

@@ -42,7 +42,6 @@ from typing import Any
 
 import yaml
 
-from features.hashing import MERSENNE_P
 from trials.config import (
     BYTES_PER_WEIGHT,
     SETTINGS,
@@ -52,9 +51,9 @@ from trials.config import (
     derive_seed,
     is_atari,
     not_applicable,
-    table_weights,
 )
 from trials.config import short_repr as _show
+from trials.plan import FEATURE_KINDS, TrialPlan, plan_trial
 
 __all__ = [
     "SpecError",
@@ -80,9 +79,6 @@ CASE_KEYS = tuple(s.key for s in _SWEEP_SETTINGS if s.case)
 """The settings one entry of ``cases:`` may pin (``env.id`` is written ``env: {id: ...}``), in the
 order a trial key names them.  A key names the grid keys and the settings its case pins, so a
 setting added here changes no existing trial's key."""
-
-FEATURE_KINDS = ("tiles", "atari")
-"""``tiles``: tile coding of an observation vector; ``atari``: colour patterns of an ``ALE/...`` screen."""
 
 # Settings that only one feature kind's learner reads; the other kind refuses them.
 _TILES_ONLY = tuple(s.key for s in _SWEEP_SETTINGS if s.only == "tiles")
@@ -740,9 +736,6 @@ def _origin_for(cell: dict[str, tuple[Any, str]], message: str) -> str:
     return "<settings>"
 
 
-_ATARI_ACTIONS = 18  # the paper's protocol gives the agent all 18 actions of the ALE
-
-
 def machine_memory() -> int:
     """Bytes of memory here: the physical memory, or the cgroup's limit if that is lower."""
     total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
@@ -756,57 +749,17 @@ def machine_memory() -> int:
     return total
 
 
-def _feature_space(config: TrialConfig) -> tuple[int, int, int, int]:
-    """(actions, state features, tilings, observation dimensions) of a trial, as exact Python ints."""
-    if is_atari(config.env_id):
-        from features.atari import FEATURE_SPACE_SIZE
-
-        return _ATARI_ACTIONS, FEATURE_SPACE_SIZE, 0, 0
-    from trials.trial import resolve_env
-
-    spec = resolve_env(config)
-    dims = int(spec.low.shape[0])
-    tilings = config.tilings or spec.tilings
-    bins = spec.bins if config.bins is None else config.bins
-    bins = [int(b) for b in bins] if isinstance(bins, tuple | list) else [int(bins)] * dims
-    return spec.n_actions, tilings * math.prod(bins), tilings, dims
-
-
-MAX_FEATURE_ID = MERSENNE_P - 1
-"""The largest state-action feature id a trial may have: the hash families take keys below their
-prime, 2^61 - 1 (``features.hashing``), and the compiled kernels hold ids in int64."""
-
-
-def check_feature_ids(config: TrialConfig) -> None:
-    """Raise ConfigError (``bins`` or ``tilings``) if a trial's feature ids would not fit the hash keys.
-
-    Ids are ``tilings x prod(bins)`` state features times the actions; in int64 they wrapped round, to
-    negative ids (``bins: 1e9``) or to an empty feature space (``bins: 2^32``), and the trial still ran.
-    """
-    n_actions, n_features, tilings, dims = _feature_space(config)
-    if n_features * n_actions - 1 <= MAX_FEATURE_ID:
-        return
-    per_tiling = n_features // max(tilings, 1)
-    key = "bins" if per_tiling * n_actions - 1 > MAX_FEATURE_ID else "tilings"
-    raise ConfigError(
-        key,
-        f"{tilings:,} tilings of {per_tiling:,} tiles x {n_actions} actions give feature ids up to "
-        f"{n_features * n_actions - 1:.3g}, beyond the {MAX_FEATURE_ID:.3g} the hash functions take; use fewer",
-    )
-
-
-def trial_memory(config: TrialConfig) -> dict[str, int]:
+def trial_memory(plan: TrialPlan) -> dict[str, int]:
     """An estimate of a trial's memory, in bytes, by the ``TrialConfig`` field that drives each part.
 
-    ``m``: the table, m x actions (``hashing`` when ``none``: the full vector) x
+    ``m``: the table, ``plan.table_weights`` (``hashing`` when ``none``: the full vector) x
     ``trials.config.BYTES_PER_WEIGHT``; ``tilings``: the tile coder's offsets; ``episodes``: the
-    per-episode returns and lengths.  It builds no environment beyond reading its spaces.
+    per-episode returns and lengths.  Planning builds no environment beyond reading its spaces.
     """
-    n_actions, n_features, tilings, dims = _feature_space(config)
-    weights = table_weights(config.hashing, config.m, config.layout, n_features, n_actions)
+    config = plan.config
     return {
-        "hashing" if config.hashing == "none" else "m": weights * BYTES_PER_WEIGHT,
-        "tilings": tilings * max(dims, 1) * 8 * 4,
+        "hashing" if plan.hashing == "none" else "m": plan.table_weights * BYTES_PER_WEIGHT,
+        "tilings": plan.tilings * max(plan.dims, 1) * 8 * 4,
         "episodes": (config.episodes + config.eval_episodes) * 16,
     }
 
@@ -819,14 +772,14 @@ def _bytes(n: float) -> str:
     raise AssertionError("unreachable")
 
 
-def check_memory(config: TrialConfig, available: int | None = None) -> None:
+def check_memory(plan: TrialPlan, available: int | None = None) -> None:
     """Raise ConfigError, naming the setting at fault, if one trial would need more than the machine has.
 
     Each trial running at once holds its own table; this checks one trial against the whole memory
     of the machine that validates (on a cluster, the driver's), so it refuses what can never run.
     """
-    check_feature_ids(config)
-    parts = trial_memory(config)
+    config = plan.config
+    parts = trial_memory(plan)
     need = sum(parts.values())
     have = machine_memory() if available is None else available
     if need <= have:
@@ -837,7 +790,7 @@ def check_memory(config: TrialConfig, available: int | None = None) -> None:
         what = f"m = {config.m:,}{per}" if key == "m" else "the full feature vector (hashing none)"
         why = f"its table of {what} needs {_bytes(parts[key])} at {BYTES_PER_WEIGHT} bytes a weight"
     elif key == "tilings":
-        why = f"{config.tilings:,} tilings need {_bytes(parts[key])}"
+        why = f"{plan.tilings:,} tilings need {_bytes(parts[key])}"
     else:
         why = f"{config.episodes + config.eval_episodes:,} episodes of results need {_bytes(parts[key])}"
     raise ConfigError(key, f"a trial would need about {_bytes(need)}: {why}; this machine has {_bytes(have)}")
@@ -845,11 +798,8 @@ def check_memory(config: TrialConfig, available: int | None = None) -> None:
 
 def _runnable(cell: dict[str, tuple[Any, str]], config: TrialConfig) -> None:
     """Ask the learner whether a cell's configuration can run (bounds, env kwargs, memory), doing no work."""
-    from trials.trial import validate
-
     try:
-        check_memory(config)
-        validate(config)
+        check_memory(plan_trial(config))
     except ConfigError as err:
         yaml_key = _YAML_KEY.get(err.key, err.key)
         origin = cell[yaml_key][1] if yaml_key in cell else yaml_key

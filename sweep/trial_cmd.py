@@ -116,12 +116,13 @@ def config_from_args(args: argparse.Namespace) -> TrialConfig:
 
 def run(args: argparse.Namespace) -> int:
     from sweep.spec import check_memory
-    from trials.trial import run_trial, validate
+    from trials.plan import plan_trial
+    from trials.trial import run_trial
 
     try:
         config = config_from_args(args)
-        check_memory(config)
-        validate(config)
+        plan = plan_trial(config)
+        check_memory(plan)
     except ConfigError as err:
         args._parser.error(f"{flag(err.key)}: {err.reason}")
     except Exception as err:  # gymnasium.make refusing the env or its kwargs, or a missing dependency
@@ -130,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         reason = " ".join(str(err).split())
         args._parser.error(f"{what}: {config.env_id} cannot be built: {type(err).__name__}: {reason}")
     bar = None if args.json else _Bar(sys.stderr)
-    result = run_trial(config, progress=bar)
+    result = run_trial(plan, progress=bar)
     if bar is not None:
         bar.close(result.outcome, int(result.episode_returns.size))
     summary = result.summary()

@@ -16,7 +16,8 @@ from envs.avatar import AvatarLocator
 from features import atari as fa
 from features.hashing import Hasher
 from trials.config import ConfigError, TrialConfig
-from trials.trial import run_trial, validate
+from trials.plan import plan_trial
+from trials.trial import run_trial
 
 TRAINING_GAMES = ("Asterix", "BeamRider", "Freeway", "Seaquest", "SpaceInvaders")
 # The paper's step sizes (Sec. 4.2.2), here at its smallest and largest table.
@@ -172,10 +173,10 @@ def test_rom_names_and_refusals():
     assert rom_name("ALE/SpaceInvaders-v5") == "space_invaders"
     assert rom_name("ALE/MontezumaRevenge-v5") == "montezuma_revenge"
     with pytest.raises(ConfigError) as err:
-        validate(_atari("NoSuchGame"))
+        plan_trial(_atari("NoSuchGame"))
     assert err.value.key == "env_id"
     with pytest.raises(ConfigError) as err:
-        validate(_atari("Pong", hashing="none"))
+        plan_trial(_atari("Pong", hashing="none"))
     assert err.value.key == "hashing"
 
 

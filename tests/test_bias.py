@@ -9,7 +9,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from experiments.bias import BIAS_METHODS, chunk_params, full_vector_values, generate_trajectory, run_chunk
+from experiments.bias import (
+    BIAS_METHODS,
+    chunk_params,
+    full_vector_values,
+    generate_trajectory,
+    replay_plan,
+    run_chunk,
+)
 from features.hashing import METHOD_CODES, buckets_array, signs_array, with_modulus
 
 
@@ -20,16 +27,16 @@ def mountain_car_trajectory():
 
 def test_full_vector_replay_is_exactly_what_the_agent_computed(mountain_car_trajectory):
     traj = mountain_car_trajectory
-    q = full_vector_values(traj, 0.01, 1.0)
+    q = full_vector_values(traj, replay_plan(traj, "per_action", 0.01, 1.0))
     np.testing.assert_array_equal(q, traj.q)
     assert q.min() < -0.05  # the agent did learn something along the way
 
 
 def test_tug_of_war_bias_is_at_least_ten_times_smaller(mountain_car_trajectory):
     traj = mountain_car_trajectory
-    q = full_vector_values(traj, 0.01, 1.0)
+    q = full_vector_values(traj, replay_plan(traj, "per_action", 0.01, 1.0))
     n = 3000
-    sums = run_chunk(traj, 0, 0, n, 100, 0.01, 1.0, q)
+    sums = run_chunk(traj, replay_plan(traj, "per_action", 0.01, 1.0, m=100), 0, 0, n, q)
     bias = np.abs(sums[:, 0] / n)  # [method, step]
     standard, tug = bias[BIAS_METHODS.index("standard")], bias[BIAS_METHODS.index("tug_of_war")]
     assert standard.mean() >= 10 * tug.mean(), (standard.mean(), tug.mean())
@@ -67,8 +74,9 @@ def _plain_sarsa0_errors(traj, params, m, method, per_action, alpha, gamma, q_fu
 def test_each_method_replays_plain_sarsa0_on_its_own_signs(mountain_car_trajectory, per_action):
     """One hash function (chunk 0, row 0): the kernel's per-step error of every method is a dense SARSA(0)'s."""
     traj, m, alpha = mountain_car_trajectory, 20, 0.5  # a large step so the hashed values move far from 0
-    q = full_vector_values(traj, alpha, 1.0, per_action)
-    sums = run_chunk(traj, 0, 0, 1, m, alpha, 1.0, q, per_action)  # sums over a single function: its errors
+    layout = "per_action" if per_action else "shared"
+    q = full_vector_values(traj, replay_plan(traj, layout, alpha, 1.0))
+    sums = run_chunk(traj, replay_plan(traj, layout, alpha, 1.0, m=m), 0, 0, 1, q)  # a single function: its errors
     params = with_modulus(chunk_params(0, 0, 1), m)[0]
     for i, method in enumerate(BIAS_METHODS):
         expected = _plain_sarsa0_errors(traj, params, m, method, per_action, alpha, 1.0, q)
@@ -135,7 +143,8 @@ def test_replay_alpha_replays_the_same_trajectory_at_another_step_size(tmp_path,
     other, _ = _bias_cli(tmp_path, capsys, "other", "--replay-alpha", "0.1")
     # the trajectory is the one generated at alpha = 0.01, not a new one generated at 0.1
     traj = generate_trajectory("MountainCar-v0", 300, alpha=0.01, epsilon=0.1, seed=0)
-    assert other["final_full_value"] == pytest.approx(full_vector_values(traj, 0.1, 1.0, False)[-1], abs=1e-12)
+    full = full_vector_values(traj, replay_plan(traj, "shared", 0.1, 1.0))
+    assert other["final_full_value"] == pytest.approx(full[-1], abs=1e-12)
     assert other["final_full_value"] != pytest.approx(base["final_full_value"], rel=0.01)
     assert other["replay_alpha"] == 0.1 and base["replay_alpha"] == 0.01
 
@@ -155,13 +164,12 @@ def test_ray_chunks_give_the_same_sums_as_local_chunks(ray_local):
     # 40 steps, not the module's 400: what is tested is where the chunks run, and 15,000 hash functions
     # over 400 steps cost minutes on 2 cores
     traj = generate_trajectory("MountainCar-v0", 40, alpha=0.01, epsilon=0.1, seed=0)
-    q = full_vector_values(traj, 0.01, 1.0)
+    q = full_vector_values(traj, replay_plan(traj, "per_action", 0.01, 1.0))
+    plan = replay_plan(traj, "per_action", 0.01, 1.0, m=100)
     # two chunks (10,000 and a short one of 5,000; CHUNK = 10,000), one per CPU of the session Ray
-    args = argparse.Namespace(
-        hash_functions=15_000, m=100, alpha=0.01, gamma=1.0, seed=0, layout="per_action", address=None
-    )
-    local = compute(traj, q, args)
+    args = argparse.Namespace(hash_functions=15_000, seed=0, address=None)
+    local = compute(traj, plan, q, args)
     args.address = "auto"  # already connected: the session's local Ray
-    remote = compute(traj, q, args)
+    remote = compute(traj, plan, q, args)
     np.testing.assert_allclose(remote, local, rtol=1e-12, atol=1e-12)
     assert np.abs(local).sum() > 0

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from trials.config import TrialConfig
-from trials.trial import build
+from trials.plan import plan_trial
+from trials.trial import make_hasher, make_tile_coder
 
 
 def _trained_mountain_car_agent(epsilon: float):
@@ -13,10 +14,11 @@ def _trained_mountain_car_agent(epsilon: float):
     from envs.dynamics import MOUNTAIN_CAR
     from trials.loops import run_episodes
 
-    spec, coder, hasher, _ = build(TrialConfig(hashing="tug_of_war", m=300, epsilon=epsilon))
+    plan = plan_trial(TrialConfig(hashing="tug_of_war", m=300, epsilon=epsilon))
+    coder = make_tile_coder(plan)
     agent = SarsaAgent(
         3,
-        hasher,
+        make_hasher(plan),
         coder.tilings,
         seed=1,
         alpha=0.1,

@@ -585,12 +585,13 @@ def test_the_memory_check_counts_actions_layout_and_the_full_vector():
     """The estimate follows the learner's table: m x actions (per_action), m (shared), features x actions (none)."""
     from sweep.spec import check_memory, trial_memory
     from trials.config import BYTES_PER_WEIGHT, ConfigError, TrialConfig
+    from trials.plan import plan_trial
 
-    per_action = trial_memory(TrialConfig(m=1000))["m"]
+    per_action = trial_memory(plan_trial(TrialConfig(m=1000)))["m"]
     assert per_action == 1000 * 3 * BYTES_PER_WEIGHT  # Mountain Car has 3 actions
-    assert trial_memory(TrialConfig(m=1000, layout="shared"))["m"] == 1000 * BYTES_PER_WEIGHT
-    assert trial_memory(TrialConfig(hashing="none"))["hashing"] == 10 * 9 * 9 * 3 * BYTES_PER_WEIGHT
-    check_memory(TrialConfig(m=1000), available=per_action + 10**6)
+    assert trial_memory(plan_trial(TrialConfig(m=1000, layout="shared")))["m"] == 1000 * BYTES_PER_WEIGHT
+    assert trial_memory(plan_trial(TrialConfig(hashing="none")))["hashing"] == 10 * 9 * 9 * 3 * BYTES_PER_WEIGHT
+    check_memory(plan_trial(TrialConfig(m=1000)), available=per_action + 10**6)
     with pytest.raises(ConfigError) as info:
-        check_memory(TrialConfig(m=1000), available=per_action - 1)
+        check_memory(plan_trial(TrialConfig(m=1000)), available=per_action - 1)
     assert info.value.key == "m"

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from trials.config import ConfigError, TrialConfig, derive_seed
-from trials.trial import build, run_trial
+from trials.plan import plan_trial
+from trials.trial import run_trial
 
 CARTPOLE_BOUNDS = dict(low=(-2.4, -3.0, -0.21, -3.5), high=(2.4, 3.0, 0.21, 3.5))
 
@@ -104,7 +105,7 @@ def test_step_budget_is_exact_and_the_same_on_both_paths():
 
 def test_generic_env_without_special_case_needs_bounds_and_then_learns():
     with pytest.raises(ConfigError, match="unbounded") as err:
-        build(TrialConfig(env_id="CartPole-v1"))
+        plan_trial(TrialConfig(env_id="CartPole-v1"))
     assert err.value.key == "low"
     r = run_trial(
         TrialConfig(
@@ -152,7 +153,7 @@ def test_bad_configs_name_the_setting(kwargs, key):
 )
 def test_configs_that_cannot_run_are_refused_before_work(kwargs, key):
     with pytest.raises(ConfigError) as err:
-        build(TrialConfig(**kwargs))
+        plan_trial(TrialConfig(**kwargs))
     assert err.value.key == key
 
 

@@ -3,48 +3,34 @@
 from __future__ import annotations
 
 from agents.atari import AtariAgent
-from envs.ale import PROTOCOLS, AtariEpisodes, make_ale, rom_name
+from envs.ale import PROTOCOLS, AtariEpisodes, make_ale
 from envs.avatar import AvatarLocator
-from envs.errors import EnvError
-from features import atari as fa
 from features.hashing import Hasher
-from trials.config import ConfigError, TrialConfig, TrialResult, derive_seed
+from trials.config import TrialResult, derive_seed
 from trials.episodes import play_episodes, train_then_evaluate
+from trials.plan import TrialPlan
 
-__all__ = ["check_atari", "run_atari_trial"]
-
-
-def check_atari(config: TrialConfig) -> None:
-    """Raise ConfigError if an Atari trial cannot run: unknown game, ``none`` hashing, bad protocol."""
-    try:
-        rom_name(config.env_id)
-    except EnvError as err:
-        raise ConfigError(err.key, err.reason) from None
-    if config.hashing == "none":
-        raise ConfigError(
-            "hashing",
-            "'none' needs the full vector: 569,856,000 weights per action; use standard, tug_of_war or dependent_sign",
-        )
-    if config.protocol not in PROTOCOLS:
-        raise ConfigError("protocol", f"must be one of {', '.join(PROTOCOLS)}; got {config.protocol!r}")
+__all__ = ["run_atari_trial"]
 
 
-def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
+def run_atari_trial(plan: TrialPlan, progress=None) -> TrialResult:
     """Train on one Atari game for ``episodes`` or until ``max_frames``, then evaluate ``eval_episodes``.
 
+    ``plan`` is an Atari plan (``trials.plan.plan_trial``, which checks the game and the hashing).
     Frames count emulator frames of the agent's own steps (5 per step); avatar probes are extra and
     are not counted.  An episode cut by ``max_frames`` is not recorded.
     """
-    check_atari(config)
+    config = plan.config
     settings = PROTOCOLS[config.protocol]
     ale = make_ale(config.env_id, config.protocol, derive_seed(config.seed, "env"))
     actions = ale.getLegalActionSet()
-    hasher = Hasher(config.hashing, config.m, config.resolved_hash_seed)
+    if len(actions) != plan.n_actions:
+        raise RuntimeError(f"{config.env_id}: the ALE gives {len(actions)} actions; the plan has {plan.n_actions}")
     agent = AtariAgent(
-        len(actions),
-        hasher,
+        plan.n_actions,
+        Hasher(plan.hashing, plan.m, plan.hash_seed),
         seed=derive_seed(config.seed, "agent"),
-        layout=config.layout,
+        layout=plan.layout,
         alpha=config.alpha,
         gamma=config.gamma,
         lambda_=config.lambda_,
@@ -64,8 +50,8 @@ def run_atari_trial(config: TrialConfig, progress=None) -> TrialResult:
         config,
         budget,
         progress,
-        path="atari",
-        n_features=fa.FEATURE_SPACE_SIZE,
+        path=plan.loop,
+        n_features=plan.n_state_features,
     )
     result.extra = {"frames": result.steps * frame_skip, "probe_frames": locator.probe_frames}
     return result

@@ -15,9 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from envs.ale import PROTOCOLS as ALE_PROTOCOLS
-from envs.ale import is_atari
-from features.hashing import METHODS
+from agents.table import LAYOUTS
+from envs.ale_protocols import PROTOCOLS as ALE_PROTOCOLS
+from envs.ale_protocols import is_atari
+from features.methods import METHODS
 
 __all__ = [
     "TrialConfig",
@@ -30,7 +31,6 @@ __all__ = [
     "is_atari",
     "default_eval_episodes",
     "not_applicable",
-    "table_weights",
     "TRACES",
     "LAYOUTS",
     "PROTOCOLS",
@@ -44,16 +44,15 @@ __all__ = [
 TRACES = ("accumulating", "replacing")
 ACTION_BIAS = ("none", "unhashed")
 """``unhashed`` is the labelled ablation of one unhashed, unsigned, always-active weight per action (Fig. 2 only)."""
-LAYOUTS = ("per_action", "shared")
 PROTOCOLS = tuple(ALE_PROTOCOLS)
-"""Atari emulator protocols; ``envs.ale.PROTOCOLS`` holds each one's emulator settings."""
+"""Atari emulator protocols; ``envs.ale_protocols.PROTOCOLS`` holds each one's emulator settings."""
 PATHS = ("auto", "compiled", "generic")
 OUTCOMES = ("completed", "diverged", "failed")
 
 BYTES_PER_WEIGHT = 48
 """Learner memory per table entry, with headroom: the exact-trace agent keeps 3 float64 and 2 int64
 arrays of the table's size (``agents.sarsa.AgentState``: base, trace, trace_g, live, slot), 40 bytes.
-Sweep files and ``sweep trial`` refuse a table whose m x actions x this exceeds the machine's memory
+Sweep files and ``sweep trial`` refuse a table whose ``TrialPlan.table_weights`` x this exceeds the machine's memory
 before anything starts."""
 
 
@@ -71,13 +70,6 @@ _REPR.maxlevel = 3
 def default_eval_episodes(env_id: str) -> int:
     """100, or 0 for Atari: the paper scores Atari agents on their last 500 training episodes."""
     return 0 if is_atari(env_id) else 100
-
-
-def table_weights(hashing: str, m: int, layout: str, n_features: int, n_actions: int) -> int:
-    """The number of weights a trial's table holds (see ``TrialConfig.m``)."""
-    if hashing == "none":
-        return n_features * n_actions  # the full vector, whichever the layout
-    return m * n_actions if layout == "per_action" else m
 
 
 @dataclass(frozen=True)

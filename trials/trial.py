@@ -1,10 +1,11 @@
 """Run one trial: train hashed SARSA(lambda) for ``episodes``, then evaluate with alpha = 0.
 
 ``run_trial`` is the single entry point that the CLI, the sweep actors and the benchmarks call.  It
-needs no Ray and no MLflow.  Mountain Car and Acrobot run on the compiled path (``trials.loops``);
-any other Box/Discrete gymnasium env runs on the generic path, which steps the gymnasium env from
-Python and calls the same compiled agent kernels.  For the same config both paths give the same
-episodes.
+needs no Ray and no MLflow.  It runs a ``trials.plan.TrialPlan`` (a config is planned first) and
+builds the tile coder, the hash function and the agent from it.  Mountain Car and Acrobot run on
+the compiled path (``trials.loops``); any other Box/Discrete gymnasium env runs on the generic path,
+which steps the gymnasium env from Python and calls the same compiled agent kernels.  For the same
+config both paths give the same episodes.
 
 Seeds: the agent's random stream (exploration, tie-breaking) and the environment's reset stream
 derive from ``config.seed``; the hash function from ``config.resolved_hash_seed``.
@@ -18,105 +19,74 @@ import numpy as np
 
 from agents.sarsa import SarsaAgent
 from envs import dynamics
-from envs.errors import EnvError
-from envs.registry import EnvSpec, env_spec, make_env, observe, reset
+from envs.registry import EnvSpec, make_env, observe, reset
 from features.hashing import Hasher
 from features.tiles import TileCoder
-from trials.atari import check_atari, run_atari_trial
-from trials.config import ConfigError, TrialConfig, TrialResult, derive_seed, is_atari
+from trials.atari import run_atari_trial
+from trials.config import TrialConfig, TrialResult, derive_seed
 from trials.episodes import Progress, play_episodes, train_then_evaluate
 from trials.loops import run_episodes
+from trials.plan import TrialPlan, plan_trial
 
-__all__ = ["run_trial", "build", "validate", "resolve_env", "Progress"]
+__all__ = ["run_trial", "make_tile_coder", "make_hasher", "make_agent", "Progress"]
 
 _CHUNK_SECONDS = 0.5  # how long one compiled chunk of episodes should take (and so how often progress comes)
 
 
-def resolve_env(config: TrialConfig) -> EnvSpec:
-    """``envs.registry.env_spec`` for a config; its EnvError becomes the ConfigError of the same key."""
-    try:
-        return env_spec(config.env_id, config.env_kwargs)
-    except EnvError as err:
-        raise ConfigError(err.key, err.reason) from None
+def make_tile_coder(plan: TrialPlan) -> TileCoder:
+    """The plan's tile coder (its bounds were checked when it was planned)."""
+    return TileCoder(plan.low, plan.high, plan.tilings, plan.bins)
 
 
-def build(config: TrialConfig) -> tuple[EnvSpec, TileCoder, Hasher, str]:
-    """Resolve a config into (env spec, tile coder, hasher, path); raises ConfigError if it cannot run."""
-    spec = resolve_env(config)
-    low = spec.low if config.low is None else np.asarray(config.low, dtype=np.float64)
-    high = spec.high if config.high is None else np.asarray(config.high, dtype=np.float64)
-    if low.shape != spec.low.shape:
-        raise ConfigError("low", f"{config.env_id} tiles {spec.low.shape[0]} dimensions; got {low.shape[0]} bounds")
-    bad = np.flatnonzero(~(np.isfinite(low) & np.isfinite(high)))
-    if bad.size:
-        raise ConfigError(
-            "low",
-            f"the observation space of {config.env_id} is unbounded in dimension(s) "
-            f"{', '.join(map(str, bad))}; give explicit low and high bounds",
-        )
-    bins = spec.bins if config.bins is None else config.bins
-    bins_arr = np.atleast_1d(np.asarray(bins, dtype=np.int64))
-    if bins_arr.size not in (1, low.shape[0]):
-        raise ConfigError("bins", f"give one value or {low.shape[0]}; got {bins_arr.size}")
-    try:
-        coder = TileCoder(low, high, config.tilings or spec.tilings, bins_arr)
-    except ValueError as err:
-        raise ConfigError("low", str(err)) from None
-    if config.hashing == "none":
-        m = coder.n_features * (spec.n_actions if config.layout == "shared" else 1)
-    else:
-        m = config.m
-    hasher = Hasher(config.hashing, m, config.resolved_hash_seed)
-    if config.path == "compiled" and spec.compiled is None:
-        raise ConfigError("path", f"no compiled path for {config.env_id}; use path auto or generic")
-    path = "compiled" if spec.compiled is not None and config.path != "generic" else "generic"
-    return spec, coder, hasher, path
+def make_hasher(plan: TrialPlan) -> Hasher:
+    """The plan's hash function: method, m (the full vector's under ``none``) and seed."""
+    return Hasher(plan.hashing, plan.m, plan.hash_seed)
 
 
-def validate(config: TrialConfig) -> None:
-    """Raise ConfigError if ``config`` cannot run (unknown env, unbounded space, ...), doing no work."""
-    if is_atari(config.env_id):
-        check_atari(config)
-    else:
-        build(config)
-
-
-def run_trial(config: TrialConfig, progress: Progress | None = None) -> TrialResult:
-    """Train for ``config.episodes`` (or until ``max_steps``/``max_frames``), then evaluate ``eval_episodes``.
-
-    Returns a TrialResult whose outcome is ``diverged`` if the weights blew up (learning stops,
-    evaluation is skipped, and only the episodes before divergence are kept) and ``completed``
-    otherwise.  ``ALE/...`` ids run through ``trials.atari``.
-    """
-    if is_atari(config.env_id):
-        check_atari(config)
-        return run_atari_trial(config, progress)
-    spec, coder, hasher, path = build(config)
-    agent = SarsaAgent(
-        spec.n_actions,
-        hasher,
-        coder.tilings,
+def make_agent(plan: TrialPlan) -> SarsaAgent:
+    """A fresh ``SarsaAgent`` for a tile-coded plan, its table of ``plan.table_weights``."""
+    config = plan.config
+    return SarsaAgent(
+        plan.n_actions,
+        make_hasher(plan),
+        plan.max_active,
         seed=derive_seed(config.seed, "agent"),
-        layout=config.layout,
+        layout=plan.layout,
         alpha=config.alpha,
         gamma=config.gamma,
         lambda_=config.lambda_,
         epsilon=config.epsilon,
         replacing=config.traces == "replacing",
         trace_threshold=config.trace_threshold,
-        action_bias=config.action_bias == "unhashed",
-        n_state_features=coder.n_features,
+        action_bias=plan.action_bias,
+        n_state_features=plan.n_state_features,
     )
+
+
+def run_trial(trial: TrialConfig | TrialPlan, progress: Progress | None = None) -> TrialResult:
+    """Train for ``episodes`` (or until ``max_steps``/``max_frames``), then evaluate ``eval_episodes``.
+
+    ``trial`` is a plan (``trials.plan.plan_trial``), or a config, which is planned here (raising
+    ConfigError if it cannot run).  Returns a TrialResult whose outcome is ``diverged`` if the weights
+    blew up (learning stops, evaluation is skipped, and only the episodes before divergence are kept)
+    and ``completed`` otherwise.  ``ALE/...`` ids run through ``trials.atari``.
+    """
+    plan = trial if isinstance(trial, TrialPlan) else plan_trial(trial)
+    if plan.loop == "atari":
+        return run_atari_trial(plan, progress)
+    config, spec = plan.config, plan.env
+    coder = make_tile_coder(plan)
+    agent = make_agent(plan)
     env_seed = derive_seed(config.seed, "env")
     runner = (
         _Compiled(spec, coder, agent, env_seed, config)
-        if path == "compiled"
+        if plan.loop == "compiled"
         else _Generic(spec, coder, agent, env_seed, config)
     )
     budget = -1 if config.max_steps is None else config.max_steps
     try:
         result = train_then_evaluate(
-            runner.run, agent, config, budget, progress, path=path, n_features=coder.n_features
+            runner.run, agent, config, budget, progress, path=plan.loop, n_features=plan.n_state_features
         )
     finally:
         runner.close()

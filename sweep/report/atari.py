@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from envs.ale import is_atari
+from envs.ale_protocols import is_atari
 from sweep.report import style
 from sweep.report.summary import PAIRS
 from sweep.stats import welch

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from envs.ale import is_atari
+from envs.ale_protocols import is_atari
 from sweep.report.atari import (
     atari_alpha_selection,
     normalized_scores,
