@@ -51,7 +51,7 @@ class TrialPlan:
     :param loop: ``compiled`` (``trials.loops``), ``generic`` (a gymnasium env stepped from Python) or
         ``atari`` (``trials.atari``).
     :param n_actions: the agent's actions (Atari: the ALE's full set of 18).
-    :param features: ``tiles`` or ``atari`` (the colour patterns of Sec. 4.2.2).
+    :param feature_kind: ``tiles`` or ``atari`` (the colour patterns of Sec. 4.2.2).
     :param tilings: tile-coding tilings (the config's, or the environment's default); 0 for Atari.
     :param bins: tiles per dimension, one per dimension; () for Atari.
     :param low: tile-coding lower bounds (the config's, or the observation space's); () for Atari.
@@ -73,7 +73,7 @@ class TrialPlan:
     env: EnvSpec | None
     loop: str
     n_actions: int
-    features: str
+    feature_kind: str
     tilings: int
     bins: tuple[int, ...]
     low: tuple[float, ...]
@@ -145,7 +145,7 @@ def _plan_tiles(config: TrialConfig) -> TrialPlan:
         env=spec,
         loop="compiled" if spec.compiled is not None and config.path != "generic" else "generic",
         n_actions=spec.n_actions,
-        features="tiles",
+        feature_kind="tiles",
         tilings=tilings,
         bins=bins,
         low=tuple(float(v) for v in low),
@@ -199,7 +199,7 @@ def _plan_atari(config: TrialConfig) -> TrialPlan:
         env=None,
         loop="atari",
         n_actions=ATARI_ACTIONS,
-        features="atari",
+        feature_kind="atari",
         tilings=0,
         bins=(),
         low=(),
