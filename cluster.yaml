@@ -116,7 +116,7 @@ head_start_ray_commands:
   # `exec`: the pid file names the server, not the subshell of this && list.  uvicorn restarts a
   # worker that misses its 5-s health check, as one still importing MLflow on a busy head does.
   # MLflow's job runner (GenAI scoring jobs, seven processes) serves nothing a sweep uses.
-  - set -a && . ~/.hashsarsa-secrets/admin.env && set +a && MLFLOW_AUTH_CONFIG_PATH=$HOME/mlflow/basic_auth.ini MLFLOW_FLASK_SERVER_SECRET_KEY=$(cat ~/mlflow/flask_secret) MLFLOW_SERVER_ENABLE_JOB_EXECUTION=false exec nohup ~/venv/bin/mlflow server --app-name basic-auth --host HEAD_IP --port 5000 --workers 4 --uvicorn-opts "--timeout-worker-healthcheck 120" --backend-store-uri postgresql+psycopg2:///mlflow --serve-artifacts --artifacts-destination $HOME/mlflow/artifacts > ~/mlflow/server.log 2>&1 & echo $! > ~/mlflow/server.pid
+  - set -a && . ~/.hashsarsa-secrets/admin.env && set +a && MLFLOW_AUTH_CONFIG_PATH=$HOME/mlflow/basic_auth.ini MLFLOW_FLASK_SERVER_SECRET_KEY=$(cat ~/mlflow/flask_secret) MLFLOW_SERVER_ENABLE_JOB_EXECUTION=false MLFLOW_DISABLE_TELEMETRY=true exec nohup ~/venv/bin/mlflow server --app-name basic-auth --host HEAD_IP --port 5000 --workers 4 --uvicorn-opts "--timeout-worker-healthcheck 120" --backend-store-uri postgresql+psycopg2:///mlflow --serve-artifacts --artifacts-destination $HOME/mlflow/artifacts > ~/mlflow/server.log 2>&1 & echo $! > ~/mlflow/server.pid
 
 worker_start_ray_commands:
   - ~/venv/bin/ray stop

@@ -4,7 +4,7 @@ The environment side (the ALE and its protocols, the avatar) is in ``envs.ale`` 
 the trial protocol in ``trials.atari``.  Each agent step is one compiled call (``atari_step``) that
 updates the per-tile feature cache (``features.atari.update_tiles``), hashes the active features,
 computes Q for all 18 actions, picks an epsilon-greedy action and applies the TD step that every
-agent shares (``agents.sarsa.sarsa_step``).
+agent shares (``agents.sarsa.learn``).
 
 Hashing is cached: a tile's absolute features are rehashed only when its pixels change, and its
 relative features are taken, code by code, from the tile that had the same offset to the avatar
@@ -37,14 +37,15 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from agents.borrow import borrow_all
 from agents.sarsa import (
     AgentState,
     clear_traces,
     end_episode,
     epsilon_greedy,
+    learn,
     make_agent_state,
-    make_current,
-    sarsa_step,
+    set_current,
 )
 from features import atari as fa
 from features.hashing import Hasher, bucket, sign
@@ -62,15 +63,15 @@ __all__ = [
 
 
 @nb.njit(cache=True, inline="always")
-def _accumulate(b, s, pos, out_b, out_w, n):
-    """Add sign s at bucket b to the aggregated vector (out_b, out_w)[:n]; returns the new n."""
-    p = pos[b]
+def _accumulate(h, xi, pos, out_b, out_w, n):
+    """Add sign xi at bucket h to the aggregated vector (out_b, out_w)[:n]; returns the new n."""
+    p = pos[h]
     if p < 0:
-        pos[b] = n
-        out_b[n] = b
-        out_w[n] = s
+        pos[h] = n
+        out_b[n] = h
+        out_w[n] = xi
         return n + 1
-    out_w[p] += s
+    out_w[p] += xi
     return n
 
 
@@ -264,8 +265,8 @@ class AtariBuffers(NamedTuple):
 
 
 @nb.njit(cache=True)
-def _q_per_action(b, tr, tg, g, n_actions, out_b, out_w, n, q):
-    """Q(s, .) of phi~(s) aggregated by bucket, theta = b + tr g - tg: the reference of ``_q_base``."""
+def _q_per_action(base, trace, trace_g, g, n_actions, out_b, out_w, n, q):
+    """Q(s, .) of phi~(s) aggregated by bucket, theta = base + trace g - trace_g: the reference of ``_q_base``."""
     for a in range(n_actions):
         q[a] = 0.0
     for j in range(n):
@@ -273,12 +274,12 @@ def _q_per_action(b, tr, tg, g, n_actions, out_b, out_w, n, q):
         w = out_w[j]
         for a in range(n_actions):
             i = row + a
-            q[a] += w * (b[i] + tr[i] * g - tg[i])
+            q[a] += w * (base[i] + trace[i] * g - trace_g[i])
 
 
 @nb.njit(cache=True)
-def _q_base(b, n_actions, out_b, out_w, n, q):
-    """``_q_per_action`` when theta = b (SARSA(0): no trace, G = 0), bit for bit (b + 0 * 0 - 0 is b).
+def _q_base(base, n_actions, out_b, out_w, n, q):
+    """``_q_per_action`` when theta = base (SARSA(0): no trace, G = 0), bit for bit (base + 0 * 0 - 0 is base).
 
     Q(s, a) for all actions is one pass over the n rows, each action's sum in the reference's order.
     For the full 18-action set the sums are 18 locals: kept in q[], every addition was a load and a
@@ -291,43 +292,43 @@ def _q_base(b, n_actions, out_b, out_w, n, q):
             row = out_b[j] * n_actions
             w = out_w[j]
             for a in range(n_actions):
-                q[a] += w * b[row + a]
+                q[a] += w * base[row + a]
         return
     q0 = q1 = q2 = q3 = q4 = q5 = q6 = q7 = q8 = q9 = q10 = q11 = q12 = q13 = q14 = q15 = q16 = q17 = 0.0
     for j in range(n):
         i = out_b[j] * 18
         w = out_w[j]
-        q0 += w * b[i]
-        q1 += w * b[i + 1]
-        q2 += w * b[i + 2]
-        q3 += w * b[i + 3]
-        q4 += w * b[i + 4]
-        q5 += w * b[i + 5]
-        q6 += w * b[i + 6]
-        q7 += w * b[i + 7]
-        q8 += w * b[i + 8]
-        q9 += w * b[i + 9]
-        q10 += w * b[i + 10]
-        q11 += w * b[i + 11]
-        q12 += w * b[i + 12]
-        q13 += w * b[i + 13]
-        q14 += w * b[i + 14]
-        q15 += w * b[i + 15]
-        q16 += w * b[i + 16]
-        q17 += w * b[i + 17]
+        q0 += w * base[i]
+        q1 += w * base[i + 1]
+        q2 += w * base[i + 2]
+        q3 += w * base[i + 3]
+        q4 += w * base[i + 4]
+        q5 += w * base[i + 5]
+        q6 += w * base[i + 6]
+        q7 += w * base[i + 7]
+        q8 += w * base[i + 8]
+        q9 += w * base[i + 9]
+        q10 += w * base[i + 10]
+        q11 += w * base[i + 11]
+        q12 += w * base[i + 12]
+        q13 += w * base[i + 13]
+        q14 += w * base[i + 14]
+        q15 += w * base[i + 15]
+        q16 += w * base[i + 16]
+        q17 += w * base[i + 17]
     q[0], q[1], q[2], q[3], q[4], q[5] = q0, q1, q2, q3, q4, q5
     q[6], q[7], q[8], q[9], q[10], q[11] = q6, q7, q8, q9, q10, q11
     q[12], q[13], q[14], q[15], q[16], q[17] = q12, q13, q14, q15, q16, q17
 
 
 @nb.njit(cache=True)
-def _q_shared(b, tr, tg, g, s, params, ids, k, q):
-    for a in range(s.n_actions):
+def _q_shared(base, trace, trace_g, g, settings, params, ids, k, q):
+    for a in range(settings.n_actions):
         acc = 0.0
         for j in range(k):
-            key = ids[j] * s.n_actions + a
-            i = bucket(s.method, params, s.m, key)
-            acc += sign(s.method, params, key) * (b[i] + tr[i] * g - tg[i])
+            key = ids[j] * settings.n_actions + a
+            i = bucket(settings.method, params, settings.m, key)
+            acc += sign(settings.method, params, key) * (base[i] + trace[i] * g - trace_g[i])
         q[a] = acc
 
 
@@ -335,56 +336,40 @@ def _q_shared(b, tr, tg, g, s, params, ids, k, q):
 def atari_step(agent, params, buf, first, reward, screen, av_row, av_col, q, rng):
     """Observe s_{t+1} (and r_t unless ``first``): choose a_{t+1} epsilon-greedily, learn; returns it.
 
-    The TD step is ``agents.sarsa.td_step``, the same as on every other path; phi~(s, a) is
+    The TD step is ``agents.sarsa.learn``, the same as on every other path; phi~(s, a) is
     aggregated by bucket (n entries for k active features), and alpha is divided by k.
     """
-    b, tr, tg, v, s = agent.base, agent.trace, agent.trace_g, agent.status[0], agent.settings
-    n_actions = s.n_actions
-    method, m = s.method, s.m
+    agent = borrow_all(agent)  # the caller holds the state for the call: no reference counting inside
+    base, trace, trace_g, settings = agent.base, agent.trace, agent.trace_g, agent.settings
+    g = agent.status[0].g
+    n_actions = settings.n_actions
+    method, m = settings.method, settings.m
     feat_b, feat_w = buf.feat_b, buf.feat_w
-    if s.shared:
+    if settings.shared:
         prev, codes, counts, dirty, scratch = buf.ext
         fa.update_tiles(screen, prev, codes, counts, dirty, scratch)
         k = fa.emit_ids(codes, counts, av_row, av_col, buf.feat_ids)
         n = k
-        _q_shared(b, tr, tg, v.g, s, params, buf.feat_ids, k, q)
+        _q_shared(base, trace, trace_g, g, settings, params, buf.feat_ids, k, q)
     else:
         k, n = hashed_state(screen, av_row, av_col, buf.ext, buf.cache, method, params, m, buf.pos, feat_b, feat_w)
-        if s.decay == 0.0:
-            _q_base(b, n_actions, feat_b, feat_w, n, q)
+        if settings.decay == 0.0:
+            _q_base(base, n_actions, feat_b, feat_w, n, q)
         else:
-            _q_per_action(b, tr, tg, v.g, n_actions, feat_b, feat_w, n, q)
-    a = epsilon_greedy(q, n_actions, s.epsilon, rng)
+            _q_per_action(base, trace, trace_g, g, n_actions, feat_b, feat_w, n, q)
+    a = epsilon_greedy(q, n_actions, settings.epsilon, rng)
     for j in range(n):
-        if s.shared:
+        if settings.shared:
             key = buf.feat_ids[j] * n_actions + a
             feat_b[j] = bucket(method, params, m, key)
             feat_w[j] = sign(method, params, key)
         else:
             feat_b[j] = feat_b[j] * n_actions + a
     if first:
-        clear_traces(b, tr, tg, agent.live, agent.slot, v)  # a cut (not terminal) episode leaves traces behind
-        make_current(agent.cur_idx, agent.cur_sgn, v, feat_b, feat_w, 0, n, k, a, q[a])
+        clear_traces(agent)  # a cut (not terminal) episode leaves traces behind
+        set_current(agent, feat_b, feat_w, 0, n, k, a, q[a])
     else:
-        q[a] = sarsa_step(
-            b,
-            tr,
-            tg,
-            agent.live,
-            agent.slot,
-            agent.cur_idx,
-            agent.cur_sgn,
-            v,
-            s,
-            reward,
-            feat_b,
-            feat_w,
-            0,
-            n,
-            k,
-            a,
-            q[a],
-        )
+        q[a] = learn(agent, reward, feat_b, feat_w, 0, n, k, a, q[a])
     return a
 
 

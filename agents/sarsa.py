@@ -47,6 +47,18 @@ With ``hashing="none"`` the table is the full vector: m is the number of state f
 
 Divergence: after every update Q(s', a') is recomputed; a non-finite value, or one beyond
 ``divergence_limit`` in magnitude, stops learning and flags the trial ``diverged``.
+
+Names: one verb per operation, and two tiers
+---------------------------------------------
+The kernels (numba functions of an ``AgentState``, ``agent``) are the learner, one per operation:
+``hash_features`` (phi~(s, a) of every action), ``q_value`` (Q(s, a) of one action), ``choose`` (Q(s, .)
+of every action, then the epsilon-greedy action), ``update`` (e <- c e + phi~, theta += step e), ``learn``
+(the TD step along the current phi~(s_t, a_t), after which s_{t+1}, a_{t+1} is current), ``set_current``,
+``clear_traces``, ``clear_other_actions`` (replacing traces), and an episode's three, ``begin_episode``,
+``step`` and ``end_episode``.  Python calls them as they are; the compiled loops (``trials.loops``, the
+Atari step) inline them.  ``SarsaAgent`` is the second tier: its ``begin_episode``, ``step``,
+``end_episode`` and ``q_values`` are those kernels over its own buffers.  A leading underscore marks a
+helper that only the kernels call.
 """
 
 from __future__ import annotations
@@ -70,16 +82,20 @@ __all__ = [
     "LAYOUT_CODES",
     "make_agent_state",
     "tabulate",
-    "td_update",
-    "td_step",
-    "end_traces",
-    "q_value",
     "weights",
+    "hash_features",
+    "block",
+    "q_value",
+    "choose",
+    "epsilon_greedy",
+    "update",
+    "learn",
+    "set_current",
+    "clear_traces",
+    "clear_other_actions",
     "begin_episode",
     "step",
     "end_episode",
-    "epsilon_greedy",
-    "hash_features",
 ]
 
 TABULATE_LIMIT = 1 << 22
@@ -156,13 +172,13 @@ class HashTables(NamedTuple):
     signs: np.ndarray  # float64[n_keys], xi of every key, or empty
 
 
-# How the kernels are written.  numba increfs every array of a tuple that is passed to an inlined
-# function, and inside a loop that costs more than the arithmetic (measured: 1.6 us of a 2 us step).
-# So the kernels that run per step take the state's arrays one by one (``b, tr, tg, lv, sl, ci, cs``:
-# base, trace, trace_g, live, slot, cur_idx, cur_sgn), its status record ``v`` and its settings ``s``;
-# the tuple-level functions below them unpack an AgentState once and call them.  Even unpacked, an
-# array argument of an inlined kernel that branches or calls can keep an atomic incref/decref pair per
-# call; a hot loop therefore runs on borrowed arrays (``agents.borrow``), as ``trials.loops`` does.
+# How the kernels are written.  Every kernel takes the whole ``AgentState`` (``agent``) and reads its
+# fields by name.  numba counts references to every array it takes out of a tuple, and its IR-level
+# inlining (``inline="always"``) turns each argument of each inlined kernel into a new variable; in a
+# loop that bookkeeping cost more than the arithmetic (measured: 1.6 us of a 2 us step).  So a hot loop
+# borrows the state once (``agents.borrow.borrow_all``: every array with a null owner) and passes the
+# borrowed state on; the reference counting then folds away, and a state array added to ``AgentState``
+# reaches every kernel with no other edit.  Called from Python, the same kernels take an owned state.
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -194,20 +210,20 @@ def rand_below(rng, n):
 
 
 @nb.njit(cache=True, inline="always")
-def _bucket_sign(tabulated, s, params, tab_b, tab_s, key):
+def _bucket_sign(tabulated, settings, tables, key):
     """h(key) and xi(key): from the tables when the feature space was tabulated, else computed."""
     if tabulated:
-        return tab_b[key], tab_s[key]
-    return bucket(s.method, params, s.m, key), sign(s.method, params, key)
+        return tables.buckets[key], tables.signs[key]
+    return bucket(settings.method, tables.params, settings.m, key), sign(settings.method, tables.params, key)
 
 
 @nb.njit(cache=True, inline="always")
-def _fill(tabulated, s, params, tab_b, tab_s, ids, k, stride, idx, sgn):
-    n_actions = s.n_actions
-    if not s.shared:
+def _fill(tabulated, settings, tables, ids, k, stride, idx, sgn):
+    n_actions = settings.n_actions
+    if not settings.shared:
         for j in range(k):
-            b, x = _bucket_sign(tabulated, s, params, tab_b, tab_s, ids[j])
-            idx[j] = b * n_actions
+            h, x = _bucket_sign(tabulated, settings, tables, ids[j])
+            idx[j] = h * n_actions
             sgn[j] = x
         # then action by action: contiguous runs, which the compiler vectorises
         for a in range(1, n_actions):
@@ -218,50 +234,56 @@ def _fill(tabulated, s, params, tab_b, tab_s, ids, k, stride, idx, sgn):
         for a in range(n_actions):
             for j in range(k):
                 idx[a * stride + j], sgn[a * stride + j] = _bucket_sign(
-                    tabulated, s, params, tab_b, tab_s, ids[j] * n_actions + a
+                    tabulated, settings, tables, ids[j] * n_actions + a
                 )
     if stride > k:
         # The action-bias ablation: one more entry per action, the unhashed, unsigned weight past the table.
-        table = s.m if s.shared else s.m * n_actions
+        table = settings.m if settings.shared else settings.m * n_actions
         for a in range(n_actions):
             idx[a * stride + k] = table + a
             sgn[a * stride + k] = 1.0
 
 
 @nb.njit(cache=True, inline="always")
-def block(s, k):
+def block(settings, k):
     """Entries of phi~(s, a) for k active state features: k, plus the action's bias weight under the ablation."""
-    return k + 1 if s.action_bias else k
+    return k + 1 if settings.action_bias else k
 
 
 @nb.njit(cache=True, inline="always")
-def hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn):
+def hash_features(settings, tables, ids, k, idx, sgn):
     """Hashed features of every action for the k active state-feature ids: fills idx/sgn[a * n + j].
 
     Eq. (3)/(4): component i of phi~(s, a) is the sum of sgn[a * n + j] over j < n with idx[a * n + j] = i,
-    where n = ``block(s, k)`` (k, or k + 1 under the action-bias ablation, whose last entry is the action's
-    own unhashed weight).  The arrays are flat, and every consumer takes an offset (a * n), because a row
-    view ``idx[a]`` is a new array whose reference count numba maintains at every step.  Non-empty tables
-    ``tab_b``/``tab_s`` hold h and xi of every key of a small feature space, computed once per trial
-    (``tabulate``).
+    where n = ``block(settings, k)`` (k, or k + 1 under the action-bias ablation, whose last entry is the
+    action's own unhashed weight).  The arrays are flat, and every consumer takes an offset (a * n), because a
+    row view ``idx[a]`` is a new array whose reference count numba maintains at every step.  Non-empty
+    ``tables.buckets``/``tables.signs`` hold h and xi of every key of a small feature space, computed once per
+    trial (``tabulate``).
     """
     # The table test is taken once, outside the loops (a constant inside each inlined copy): tested per
     # key, the mere presence of the computed hash in the loop made a per_action step 1.6-1.8x slower.
-    stride = block(s, k)
-    if tab_b.shape[0] > 0:
-        _fill(True, s, params, tab_b, tab_s, ids, k, stride, idx, sgn)
+    stride = block(settings, k)
+    if tables.buckets.shape[0] > 0:
+        _fill(True, settings, tables, ids, k, stride, idx, sgn)
     else:
-        _fill(False, s, params, tab_b, tab_s, ids, k, stride, idx, sgn)
+        _fill(False, settings, tables, ids, k, stride, idx, sgn)
 
 
 @nb.njit(cache=True, inline="always")
-def q_of(b, tr, tg, g, idx, sgn, off, n):
-    """theta . phi~ over the n entries of (idx, sgn) from ``off``, with theta = b + tr * g - tg."""
+def _q_sum(base, trace, trace_g, g, idx, sgn, off, n):
+    """theta . phi~ over the n entries of (idx, sgn) from ``off``, with theta = base + trace * g - trace_g."""
     q = 0.0
     for j in range(off, off + n):
         i = idx[j]
-        q += sgn[j] * (b[i] + tr[i] * g - tg[i])
+        q += sgn[j] * (base[i] + trace[i] * g - trace_g[i])
     return q
+
+
+@nb.njit(cache=True, inline="always")
+def q_value(agent, idx, sgn, off, n):
+    """Q(s, a) = theta . phi~(s, a), summed in order over the n entries of (idx, sgn) from ``off``."""
+    return _q_sum(agent.base, agent.trace, agent.trace_g, agent.status[0].g, idx, sgn, off, n)
 
 
 @nb.njit(cache=True, inline="always")
@@ -287,188 +309,201 @@ def epsilon_greedy(q, n_actions, epsilon, rng):
 
 
 @nb.njit(cache=True, inline="always")
-def greedy(b, tr, tg, v, s, idx, sgn, k, rng, q):
-    """Q(s, .) of the hashed features idx/sgn[a * k + j] into q, and the epsilon-greedy action."""
-    g = v.g
-    n_actions = s.n_actions
+def choose(agent, idx, sgn, k, rng, q):
+    """Q(s, .) of the hashed features idx/sgn[a * k + j] into q, then the epsilon-greedy action."""
+    base, trace, trace_g = agent.base, agent.trace, agent.trace_g
+    g = agent.status[0].g
+    n_actions = agent.settings.n_actions
     a = 0
-    # Three actions at a time: each sum keeps its own order (so the same bits as q_of), and the three
+    # Three actions at a time: each sum keeps its own order (so the same bits as q_value), and the three
     # independent chains of additions overlap instead of waiting on one another.
     while a + 3 <= n_actions:
         q0, q1, q2 = 0.0, 0.0, 0.0
         o0, o1, o2 = a * k, (a + 1) * k, (a + 2) * k
         for j in range(k):
             i0, i1, i2 = idx[o0 + j], idx[o1 + j], idx[o2 + j]
-            q0 += sgn[o0 + j] * (b[i0] + tr[i0] * g - tg[i0])
-            q1 += sgn[o1 + j] * (b[i1] + tr[i1] * g - tg[i1])
-            q2 += sgn[o2 + j] * (b[i2] + tr[i2] * g - tg[i2])
+            q0 += sgn[o0 + j] * (base[i0] + trace[i0] * g - trace_g[i0])
+            q1 += sgn[o1 + j] * (base[i1] + trace[i1] * g - trace_g[i1])
+            q2 += sgn[o2 + j] * (base[i2] + trace[i2] * g - trace_g[i2])
         q[a], q[a + 1], q[a + 2] = q0, q1, q2
         a += 3
     while a < n_actions:
-        q[a] = q_of(b, tr, tg, g, idx, sgn, a * k, k)
+        q[a] = _q_sum(base, trace, trace_g, g, idx, sgn, a * k, k)
         a += 1
-    return epsilon_greedy(q, n_actions, s.epsilon, rng)
+    return epsilon_greedy(q, n_actions, agent.settings.epsilon, rng)
 
 
 @nb.njit(cache=True, inline="always")
-def _drop(lv, sl, p, n):
+def _drop(live, slot, p, n):
     """Remove entry p of the n live buckets (swap-remove keeps the list dense); returns n - 1."""
     n -= 1
-    sl[lv[p]] = -1
+    slot[live[p]] = -1
     if p < n:
-        lv[p] = lv[n]
-        sl[lv[p]] = p
+        live[p] = live[n]
+        slot[live[p]] = p
     return n
 
 
 @nb.njit(cache=True)
-def _move_origin(b, tr, tg, lv, sl, v):
+def _move_origin(agent):
     """Materialise every live bucket and restart the clock; each trace carries over as c * e_i(t - 1)."""
-    g = v.g
-    unscale = v.unscale
-    n = v.n_live
+    base, trace, trace_g, live, slot = agent.base, agent.trace, agent.trace_g, agent.live, agent.slot
+    status = agent.status[0]
+    g = status.g
+    unscale = status.unscale
+    n = status.n_live
     p = 0
     while p < n:
-        i = lv[p]
-        b[i] += tr[i] * g - tg[i]
-        tg[i] = 0.0
-        carried = tr[i] * unscale
-        tr[i] = carried
+        i = live[p]
+        base[i] += trace[i] * g - trace_g[i]
+        trace_g[i] = 0.0
+        carried = trace[i] * unscale
+        trace[i] = carried
         if carried == 0.0:  # underflowed (or cancelled) to exactly zero: no longer a trace
-            n = _drop(lv, sl, p, n)
+            n = _drop(live, slot, p, n)
         else:
             p += 1
-    v.n_live = n
-    v.g = 0.0
-    v.scale = 1.0
-    v.unscale = 1.0
+    status.n_live = n
+    status.g = 0.0
+    status.scale = 1.0
+    status.unscale = 1.0
 
 
 @nb.njit(cache=True)
-def clear_traces(b, tr, tg, lv, sl, v):
+def clear_traces(agent):
     """Episode end: materialise every live bucket and clear all traces (e = 0)."""
-    g = v.g
-    for p in range(v.n_live):
-        i = lv[p]
-        b[i] += tr[i] * g - tg[i]
-        tg[i] = 0.0
-        tr[i] = 0.0
-        sl[i] = -1
-    v.n_live = 0
-    v.g = 0.0
-    v.scale = 1.0
-    v.unscale = 1.0
+    base, trace, trace_g, live, slot = agent.base, agent.trace, agent.trace_g, agent.live, agent.slot
+    status = agent.status[0]
+    g = status.g
+    for p in range(status.n_live):
+        i = live[p]
+        base[i] += trace[i] * g - trace_g[i]
+        trace_g[i] = 0.0
+        trace[i] = 0.0
+        slot[i] = -1
+    status.n_live = 0
+    status.g = 0.0
+    status.scale = 1.0
+    status.unscale = 1.0
 
 
 @nb.njit(cache=True, inline="always")
-def _materialise(b, tr, tg, g, i):
-    """Fold bucket i's trace into its weight (theta_i = b_i + P_i g - R_i is kept) and set its trace to 0."""
-    if tr[i] != 0.0 or tg[i] != 0.0:
-        b[i] += tr[i] * g - tg[i]
-        tg[i] = 0.0
-        tr[i] = 0.0
+def _materialise(base, trace, trace_g, g, i):
+    """Fold bucket i's trace into its weight (theta_i = base_i + P_i g - R_i is kept) and set its trace to 0."""
+    if trace[i] != 0.0 or trace_g[i] != 0.0:
+        base[i] += trace[i] * g - trace_g[i]
+        trace_g[i] = 0.0
+        trace[i] = 0.0
 
 
 @nb.njit(cache=True, inline="always")
-def _update_deferred(b, tr, tg, lv, sl, v, s, idx, sgn, off, n, step_size):
+def _update_deferred(agent, idx, sgn, off, n, step_size):
     """e <- c e + phi~, theta <- theta + step_size e, as the deferred identity (module docstring)."""
-    if v.scale > ORIGIN_SPAN:
-        _move_origin(b, tr, tg, lv, sl, v)
-    g = v.g
-    scale = v.scale
-    if s.replacing:
+    base, trace, trace_g, live, slot = agent.base, agent.trace, agent.trace_g, agent.live, agent.slot
+    status = agent.status[0]
+    if status.scale > ORIGIN_SPAN:
+        _move_origin(agent)
+    g = status.g
+    scale = status.scale
+    if agent.settings.replacing:
         # e_i <- phi~_i on the buckets phi~ touches: fold their past into base and restart their sums.
         for j in range(off, off + n):
-            _materialise(b, tr, tg, g, idx[j])
-    live = v.n_live  # a local, not the record field: stores to lv/sl would force it to be reloaded
+            _materialise(base, trace, trace_g, g, idx[j])
+    n_live = status.n_live  # a local, not the record field: stores to live/slot would force it to be reloaded
     for j in range(off, off + n):
         i = idx[j]
-        if sl[i] < 0:
-            lv[live] = i
-            sl[i] = live
-            live += 1
+        if slot[i] < 0:
+            live[n_live] = i
+            slot[i] = n_live
+            n_live += 1
         x = sgn[j] * scale
-        tr[i] += x
-        tg[i] += x * g
-    v.n_live = live
-    v.g = g + step_size * v.unscale
-    v.scale = scale / s.decay
-    v.unscale *= s.decay
+        trace[i] += x
+        trace_g[i] += x * g
+    status.n_live = n_live
+    status.g = g + step_size * status.unscale
+    status.scale = scale / agent.settings.decay
+    status.unscale *= agent.settings.decay
 
 
 @nb.njit(cache=True)
-def _update_threshold(b, tr, lv, sl, v, s, idx, sgn, off, n, step_size):
-    """The opt-in cut-off of earlier versions: explicit traces (in tr), those below the threshold dropped."""
-    decay = s.decay
-    threshold = s.trace_threshold
-    live = v.n_live
+def _update_threshold(agent, idx, sgn, off, n, step_size):
+    """The opt-in cut-off of earlier versions: explicit traces (in ``trace``), those below the threshold dropped."""
+    base, trace, live, slot = agent.base, agent.trace, agent.live, agent.slot
+    status = agent.status[0]
+    decay = agent.settings.decay
+    threshold = agent.settings.trace_threshold
+    n_live = status.n_live
     p = 0
-    while p < live:
-        i = lv[p]
-        x = tr[i] * decay
+    while p < n_live:
+        i = live[p]
+        x = trace[i] * decay
         if abs(x) < threshold:
-            tr[i] = 0.0
-            live = _drop(lv, sl, p, live)
+            trace[i] = 0.0
+            n_live = _drop(live, slot, p, n_live)
         else:
-            tr[i] = x
-            b[i] += step_size * x
+            trace[i] = x
+            base[i] += step_size * x
             p += 1
     for j in range(off, off + n):
         i = idx[j]
-        if sl[i] < 0:
-            lv[live] = i
-            sl[i] = live
-            live += 1
-            tr[i] = 0.0
-        elif s.replacing:
+        if slot[i] < 0:
+            live[n_live] = i
+            slot[i] = n_live
+            n_live += 1
+            trace[i] = 0.0
+        elif agent.settings.replacing:
             # undo the decayed value applied above: the trace becomes phi~_i exactly
-            b[i] -= step_size * tr[i]
-            tr[i] = 0.0
-    v.n_live = live
+            base[i] -= step_size * trace[i]
+            trace[i] = 0.0
+    status.n_live = n_live
     for j in range(off, off + n):
         i = idx[j]
-        tr[i] += sgn[j]
-        b[i] += step_size * sgn[j]
+        trace[i] += sgn[j]
+        base[i] += step_size * sgn[j]
 
 
 @nb.njit(cache=True, inline="always")
-def update(b, tr, tg, lv, sl, v, s, idx, sgn, off, n, step_size):
+def update(agent, idx, sgn, off, n, step_size):
     """One eq. (2)/(5) update along phi~ = (idx, sgn)[off:off + n]: e <- c e + phi~, then theta += step_size e.
 
     ``step_size`` is (alpha / k) * delta.  Replacing traces set e_i = phi~_i on the buckets phi~ touches.
     """
-    if s.decay == 0.0:
+    settings = agent.settings
+    if settings.decay == 0.0:
         # SARSA(0): e = phi~ exactly, replacing or not, so no trace is kept.
+        base = agent.base
         for j in range(off, off + n):
-            b[idx[j]] += step_size * sgn[j]
-    elif s.trace_threshold > 0.0:
-        _update_threshold(b, tr, lv, sl, v, s, idx, sgn, off, n, step_size)
+            base[idx[j]] += step_size * sgn[j]
+    elif settings.trace_threshold > 0.0:
+        _update_threshold(agent, idx, sgn, off, n, step_size)
     else:
-        _update_deferred(b, tr, tg, lv, sl, v, s, idx, sgn, off, n, step_size)
+        _update_deferred(agent, idx, sgn, off, n, step_size)
 
 
 @nb.njit(cache=True, inline="always")
-def _check_divergence(v, s, qv, delta):
-    limit = s.divergence_limit
-    if not (abs(qv) <= limit and abs(delta) <= limit):  # also true for NaN
-        v.diverged = True
-        v.learning = False
+def _check_divergence(status, settings, q, delta):
+    limit = settings.divergence_limit
+    if not (abs(q) <= limit and abs(delta) <= limit):  # also true for NaN
+        status.diverged = True
+        status.learning = False
 
 
 @nb.njit(cache=True, inline="always")
-def make_current(ci, cs, v, idx, sgn, off, n, k, a, qa):
+def set_current(agent, idx, sgn, off, n, k, a, qa):
     """phi~(s_t, a_t) = (idx, sgn)[off:off + n] with k active features, a_t = a and Q(s_t, a_t) = qa."""
+    cur_idx, cur_sgn = agent.cur_idx, agent.cur_sgn
     for j in range(n):
-        ci[j] = idx[off + j]
-        cs[j] = sgn[off + j]
-    v.n_entries = n
-    v.n_active = k
-    v.action = a
-    v.q_current = qa
+        cur_idx[j] = idx[off + j]
+        cur_sgn[j] = sgn[off + j]
+    status = agent.status[0]
+    status.n_entries = n
+    status.n_active = k
+    status.action = a
+    status.q_current = qa
 
 
 @nb.njit(cache=True, inline="always")
-def clear_other_actions(b, tr, tg, v, s, idx, n, a):
+def clear_other_actions(agent, idx, n, a):
     """Replacing traces, Sutton's rule: e_i = 0 on every bucket that phi~(s_t, a') touches, for a' != a_t.
 
     Called when s_t becomes current, before the update along phi~(s_t, a_t): the traces are then e_{t-1},
@@ -476,217 +511,86 @@ def clear_other_actions(b, tr, tg, v, s, idx, n, a):
     rule's "clear, then replace".  A bucket that phi~(s_t, a_t) touches too is replaced right after.
     Materialising (base += P g - R) keeps theta_i; the bucket stays in ``live`` with a zero trace.
     """
-    g = v.g
-    for other in range(s.n_actions):
+    base, trace, trace_g = agent.base, agent.trace, agent.trace_g
+    g = agent.status[0].g
+    for other in range(agent.settings.n_actions):
         if other == a:
             continue
         for j in range(other * n, other * n + n):
-            _materialise(b, tr, tg, g, idx[j])
+            _materialise(base, trace, trace_g, g, idx[j])
 
 
 @nb.njit(cache=True, inline="always")
-def _track_range(v, q, n_actions):
+def _track_range(status, q, n_actions):
     """Widen [q_low, q_high] to Q(s, .) of a state met while learning (the range reading of divergence)."""
     for a in range(n_actions):
         x = q[a]
-        if x < v.q_low:
-            v.q_low = x
-        if x > v.q_high:
-            v.q_high = x
+        if x < status.q_low:
+            status.q_low = x
+        if x > status.q_high:
+            status.q_high = x
 
 
 @nb.njit(cache=True, inline="always")
-def sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, reward, idx, sgn, off, n, k, a, qa):
+def learn(agent, reward, idx, sgn, off, n, k, a, qa):
     """The TD step of every agent: r_t observed and a_{t+1} chosen at the non-terminal s_{t+1}.
 
     (idx, sgn)[off:off + n] is phi~(s_{t+1}, a_{t+1}) with k active features and qa = Q(s_{t+1}, a_{t+1}) under
     theta_t.  Learns along phi~(s_t, a_t), then makes s_{t+1}, a_{t+1} current; returns Q(s_{t+1}, a_{t+1})
     under the weights now in force.
     """
-    if v.learning:
-        delta = reward + s.gamma * qa - v.q_current
-        update(b, tr, tg, lv, sl, v, s, ci, cs, 0, v.n_entries, s.alpha / v.n_active * delta)
+    status, settings = agent.status[0], agent.settings
+    if status.learning:
+        delta = reward + settings.gamma * qa - status.q_current
+        update(agent, agent.cur_idx, agent.cur_sgn, 0, status.n_entries, settings.alpha / status.n_active * delta)
         # Q(s', a') moved with theta; eq. (2) takes the next delta with theta_{t+1}.
-        qa = q_of(b, tr, tg, v.g, idx, sgn, off, n)
-        _check_divergence(v, s, qa, delta)
-    make_current(ci, cs, v, idx, sgn, off, n, k, a, qa)
+        qa = q_value(agent, idx, sgn, off, n)
+        _check_divergence(status, settings, qa, delta)
+    set_current(agent, idx, sgn, off, n, k, a, qa)
     return qa
 
 
 @nb.njit(cache=True, inline="always")
-def sarsa_end(b, tr, tg, lv, sl, ci, cs, v, s, reward):
-    """Observe the final reward at a terminal state (delta = r - Q(s, a)), then clear the traces."""
-    if v.learning:
-        delta = reward - v.q_current
-        update(b, tr, tg, lv, sl, v, s, ci, cs, 0, v.n_entries, s.alpha / v.n_active * delta)
-        _check_divergence(v, s, q_of(b, tr, tg, v.g, ci, cs, 0, v.n_entries), delta)
-    clear_traces(b, tr, tg, lv, sl, v)
-
-
-# The tuple-level kernels: what SarsaAgent, the Atari agent and the Fig. 1 / Theorem 2 code call.
-
-
-@nb.njit(cache=True)
-def td_update(agent, idx, sgn, n, step_size):
-    """``update`` on an AgentState: e <- c e + phi~, theta <- theta + step_size e."""
-    update(
-        agent.base,
-        agent.trace,
-        agent.trace_g,
-        agent.live,
-        agent.slot,
-        agent.status[0],
-        agent.settings,
-        idx,
-        sgn,
-        0,
-        n,
-        step_size,
-    )
-
-
-@nb.njit(cache=True)
-def td_step(agent, reward, idx, sgn, n, k, a, qa):
-    """``sarsa_step`` on an AgentState."""
-    return sarsa_step(
-        agent.base,
-        agent.trace,
-        agent.trace_g,
-        agent.live,
-        agent.slot,
-        agent.cur_idx,
-        agent.cur_sgn,
-        agent.status[0],
-        agent.settings,
-        reward,
-        idx,
-        sgn,
-        0,
-        n,
-        k,
-        a,
-        qa,
-    )
-
-
-@nb.njit(cache=True)
 def end_episode(agent, reward):
-    """``sarsa_end`` on an AgentState."""
-    sarsa_end(
-        agent.base,
-        agent.trace,
-        agent.trace_g,
-        agent.live,
-        agent.slot,
-        agent.cur_idx,
-        agent.cur_sgn,
-        agent.status[0],
-        agent.settings,
-        reward,
-    )
-
-
-@nb.njit(cache=True)
-def end_traces(agent):
-    """Clear an AgentState's traces (materialising what they owe)."""
-    clear_traces(agent.base, agent.trace, agent.trace_g, agent.live, agent.slot, agent.status[0])
-
-
-@nb.njit(cache=True)
-def set_current(agent, idx, sgn, n, k, a, qa):
-    """``make_current`` on an AgentState."""
-    make_current(agent.cur_idx, agent.cur_sgn, agent.status[0], idx, sgn, 0, n, k, a, qa)
-
-
-@nb.njit(cache=True)
-def q_value(agent, idx, sgn, n):
-    """Q(s, a) = theta . phi~(s, a), summed over the n entries of (idx, sgn)."""
-    return q_of(agent.base, agent.trace, agent.trace_g, agent.status[0].g, idx, sgn, 0, n)
-
-
-@nb.njit(cache=True)
-def hash_features(agent, hsh, ids, k, idx, sgn):
-    """``hash_into`` for an AgentState's settings and a ``HashTables``."""
-    hash_into(agent.settings, hsh.params, hsh.buckets, hsh.signs, ids, k, idx, sgn)
+    """Observe the final reward at a terminal state (delta = r - Q(s, a)), then clear the traces."""
+    status, settings = agent.status[0], agent.settings
+    if status.learning:
+        delta = reward - status.q_current
+        update(agent, agent.cur_idx, agent.cur_sgn, 0, status.n_entries, settings.alpha / status.n_active * delta)
+        _check_divergence(status, settings, q_value(agent, agent.cur_idx, agent.cur_sgn, 0, status.n_entries), delta)
+    clear_traces(agent)
 
 
 @nb.njit(cache=True, inline="always")
-def sarsa_begin(b, tr, tg, lv, sl, ci, cs, v, s, params, tab_b, tab_s, ids, k, idx, sgn, q, rng):
-    """``begin_episode`` over the unpacked state (the compiled loop calls this form)."""
-    clear_traces(b, tr, tg, lv, sl, v)  # a cut (not terminal) episode leaves traces behind
-    hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
-    n = block(s, k)
-    a = greedy(b, tr, tg, v, s, idx, sgn, n, rng, q)
-    if v.learning:
-        _track_range(v, q, s.n_actions)
-    make_current(ci, cs, v, idx, sgn, a * n, n, k, a, q[a])
-    return a
-
-
-@nb.njit(cache=True, inline="always")
-def sarsa_act(b, tr, tg, lv, sl, ci, cs, v, s, params, tab_b, tab_s, reward, ids, k, idx, sgn, q, rng):
-    """``step`` over the unpacked state (the compiled loop calls this form)."""
-    hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
-    n = block(s, k)
-    a = greedy(b, tr, tg, v, s, idx, sgn, n, rng, q)
-    if v.learning:
-        _track_range(v, q, s.n_actions)
-    q[a] = sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, reward, idx, sgn, a * n, n, k, a, q[a])
-    if s.replacing and s.decay > 0.0 and v.learning:
-        # after the update along phi~(s_t, a_t): s_{t+1} is current now, and its other actions' traces go
-        clear_other_actions(b, tr, tg, v, s, idx, n, a)
-    return a
-
-
-@nb.njit(cache=True)
-def begin_episode(agent, hsh, ids, k, idx, sgn, q, rng):
+def begin_episode(agent, tables, ids, k, idx, sgn, q, rng):
     """Start an episode at state features ``ids[:k]``: clear traces, pick a_0; returns a_0."""
-    return sarsa_begin(
-        agent.base,
-        agent.trace,
-        agent.trace_g,
-        agent.live,
-        agent.slot,
-        agent.cur_idx,
-        agent.cur_sgn,
-        agent.status[0],
-        agent.settings,
-        hsh.params,
-        hsh.buckets,
-        hsh.signs,
-        ids,
-        k,
-        idx,
-        sgn,
-        q,
-        rng,
-    )
+    clear_traces(agent)  # a cut (not terminal) episode leaves traces behind
+    settings = agent.settings
+    hash_features(settings, tables, ids, k, idx, sgn)
+    n = block(settings, k)
+    a = choose(agent, idx, sgn, n, rng, q)
+    status = agent.status[0]
+    if status.learning:
+        _track_range(status, q, settings.n_actions)
+    set_current(agent, idx, sgn, a * n, n, k, a, q[a])
+    return a
 
 
-@nb.njit(cache=True)
-def step(agent, hsh, reward, ids, k, idx, sgn, q, rng):
+@nb.njit(cache=True, inline="always")
+def step(agent, tables, reward, ids, k, idx, sgn, q, rng):
     """Observe r_t and the non-terminal s_{t+1} (features ``ids[:k]``): choose a_{t+1}, learn; returns it."""
-    return sarsa_act(
-        agent.base,
-        agent.trace,
-        agent.trace_g,
-        agent.live,
-        agent.slot,
-        agent.cur_idx,
-        agent.cur_sgn,
-        agent.status[0],
-        agent.settings,
-        hsh.params,
-        hsh.buckets,
-        hsh.signs,
-        reward,
-        ids,
-        k,
-        idx,
-        sgn,
-        q,
-        rng,
-    )
+    settings = agent.settings
+    hash_features(settings, tables, ids, k, idx, sgn)
+    n = block(settings, k)
+    a = choose(agent, idx, sgn, n, rng, q)
+    status = agent.status[0]
+    if status.learning:
+        _track_range(status, q, settings.n_actions)
+    q[a] = learn(agent, reward, idx, sgn, a * n, n, k, a, q[a])
+    if settings.replacing and settings.decay > 0.0 and status.learning:
+        # after the update along phi~(s_t, a_t): s_{t+1} is current now, and its other actions' traces go
+        clear_other_actions(agent, idx, n, a)
+    return a
 
 
 def make_agent_state(
@@ -802,7 +706,7 @@ class SarsaAgent:
         self.hasher = hasher
         self.n_actions = int(n_actions)
         n_keys = None if n_state_features is None else n_state_features * (n_actions if layout == "shared" else 1)
-        self.hsh = tabulate(hasher, n_keys if n_keys is not None and n_keys <= TABULATE_LIMIT else 0)
+        self.tables = tabulate(hasher, n_keys if n_keys is not None and n_keys <= TABULATE_LIMIT else 0)
         self.state = make_agent_state(
             n_actions,
             hasher,
@@ -837,11 +741,13 @@ class SarsaAgent:
 
     def begin_episode(self, ids: np.ndarray) -> int:
         ids = np.ascontiguousarray(ids, dtype=np.int64)
-        return int(begin_episode(self.state, self.hsh, ids, ids.shape[0], self.idx, self.sgn, self.q, self.rng))
+        return int(begin_episode(self.state, self.tables, ids, ids.shape[0], self.idx, self.sgn, self.q, self.rng))
 
     def step(self, reward: float, ids: np.ndarray) -> int:
         ids = np.ascontiguousarray(ids, dtype=np.int64)
-        return int(step(self.state, self.hsh, float(reward), ids, ids.shape[0], self.idx, self.sgn, self.q, self.rng))
+        return int(
+            step(self.state, self.tables, float(reward), ids, ids.shape[0], self.idx, self.sgn, self.q, self.rng)
+        )
 
     def end_episode(self, reward: float) -> None:
         end_episode(self.state, float(reward))
@@ -858,10 +764,8 @@ class SarsaAgent:
         n = block(self.state.settings, k)  # k, or k + 1 under the action-bias ablation
         idx = np.zeros(self.n_actions * n, dtype=np.int64)
         sgn = np.zeros(self.n_actions * n, dtype=np.float64)
-        hash_features(self.state, self.hsh, ids, k, idx, sgn)
-        return np.array(
-            [q_value(self.state, idx[a * n : (a + 1) * n], sgn[a * n : (a + 1) * n], n) for a in range(self.n_actions)]
-        )
+        hash_features(self.state.settings, self.tables, ids, k, idx, sgn)
+        return np.array([q_value(self.state, idx, sgn, a * n, n) for a in range(self.n_actions)])
 
     @property
     def q_range(self) -> tuple[float, float]:

@@ -31,15 +31,15 @@ import time
 import numba as nb
 import numpy as np
 
-from agents.borrow import borrow
-from agents.sarsa import SarsaAgent, greedy, hash_into, sarsa_step
+from agents.borrow import borrow, borrow_all
+from agents.sarsa import SarsaAgent, choose, hash_features, learn
 from benchmarks.minimal_kernel import minimal_sarsa
 from benchmarks.pure_python import PurePythonSarsa
 from envs import dynamics
 from envs.dynamics import ACROBOT, MOUNTAIN_CAR
 from features.tiles import tile_ids
 from trials.config import TrialConfig
-from trials.loops import run_episodes
+from trials.loops import Scratch, run_episodes
 from trials.trial import build, run_trial
 
 METHODS = ("standard", "tug_of_war")
@@ -88,96 +88,28 @@ def _python_rate(hashing: str, seconds: float) -> float:
 
 
 @nb.njit(cache=True)
-def _stage(level, env, start, n_steps, agent, hsh, tiles, rng):
+def _stage(level, env, start, n_steps, agent, tables, tiles, rng):
     """``level`` 1..5 of STAGES for ``n_steps`` steps along a fixed policy; returns a checksum."""
-    low, high, inv_width, offsets, strides, bins = tiles
-    k = offsets.shape[1]
+    k = tiles.offsets.shape[1]
     n_actions = agent.settings.n_actions
     # scratch owned here, borrowed by the loop, as in trials.loops
-    return _stage_loop(
-        level,
-        env,
-        start.copy(),
-        n_steps,
-        agent.base,
-        agent.trace,
-        agent.trace_g,
-        agent.live,
-        agent.slot,
-        agent.cur_idx,
-        agent.cur_sgn,
-        agent.status,
-        agent.settings,
-        hsh.params,
-        hsh.buckets,
-        hsh.signs,
-        low,
-        high,
-        inv_width,
-        offsets,
-        strides,
-        bins,
-        rng,
-        np.zeros(low.shape[0]),
-        np.zeros(k, np.int64),
-        np.zeros(n_actions * k, np.int64),
-        np.zeros(n_actions * k),
-        np.zeros(n_actions),
+    scratch = Scratch(
+        obs=np.zeros(tiles.low.shape[0]),
+        ids=np.zeros(k, np.int64),
+        idx=np.zeros(n_actions * k, np.int64),
+        sgn=np.zeros(n_actions * k),
+        q=np.zeros(n_actions),
+        state=start.copy(),
     )
+    return _stage_loop(level, env, n_steps, agent, tables, tiles, rng, scratch)
 
 
 @nb.njit(cache=True)
-def _stage_loop(
-    level,
-    env,
-    state,
-    n_steps,
-    b,
-    tr,
-    tg,
-    lv,
-    sl,
-    ci,
-    cs,
-    status,
-    s,
-    params,
-    tab_b,
-    tab_s,
-    low,
-    high,
-    inv_width,
-    offsets,
-    strides,
-    bins,
-    rng,
-    obs,
-    ids,
-    idx,
-    sgn,
-    q,
-):
-    b, tr, tg, lv, sl, ci, cs = borrow(b), borrow(tr), borrow(tg), borrow(lv), borrow(sl), borrow(ci), borrow(cs)
-    params, tab_b, tab_s = borrow(params), borrow(tab_b), borrow(tab_s)
-    low, high, inv_width, offsets, strides, bins = (
-        borrow(low),
-        borrow(high),
-        borrow(inv_width),
-        borrow(offsets),
-        borrow(strides),
-        borrow(bins),
-    )
-    state, rng, obs, ids, idx, sgn, q = (
-        borrow(state),
-        borrow(rng),
-        borrow(obs),
-        borrow(ids),
-        borrow(idx),
-        borrow(sgn),
-        borrow(q),
-    )
-    v = status[0]
-    k = offsets.shape[1]
+def _stage_loop(level, env, n_steps, agent, tables, tiles, rng, scratch):
+    agent, tables, tiles, scratch = borrow_all(agent), borrow_all(tables), borrow_all(tiles), borrow_all(scratch)
+    rng = borrow(rng)
+    obs, ids, idx, sgn, q, state = scratch.obs, scratch.ids, scratch.idx, scratch.sgn, scratch.q, scratch.state
+    k = tiles.offsets.shape[1]
     start = state.copy()
     check = 0
     t = 0
@@ -197,14 +129,14 @@ def _stage_loop(
                 dynamics.mountain_car_observe(state, obs)
             else:
                 dynamics.acrobot_observe(state, obs)
-            tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
+            tile_ids(obs, tiles, ids)
             check += ids[0]
         if level >= 3:
-            hash_into(s, params, tab_b, tab_s, ids, k, idx, sgn)
+            hash_features(agent.settings, tables, ids, k, idx, sgn)
         if level >= 4:
-            check += greedy(b, tr, tg, v, s, idx, sgn, k, rng, q)
+            check += choose(agent, idx, sgn, k, rng, q)
         if level >= 5:
-            q[a] = sarsa_step(b, tr, tg, lv, sl, ci, cs, v, s, -1.0, idx, sgn, a * k, k, k, a, q[a])
+            q[a] = learn(agent, -1.0, idx, sgn, a * k, k, k, a, q[a])
     return check
 
 
@@ -230,7 +162,7 @@ def _stage_ns(env_id: str, hashing: str, level: int, seconds: float) -> float:
     n = 10_000
     while True:
         t0 = time.process_time()
-        _stage(level, ENVS[env_id], start, n, agent.state, agent.hsh, coder.kernel_args, agent.rng)
+        _stage(level, ENVS[env_id], start, n, agent.state, agent.tables, coder.kernel_args, agent.rng)
         cpu = time.process_time() - t0
         if cpu >= seconds / 4:
             return cpu / n * 1e9
@@ -246,7 +178,7 @@ def _loop_ns(env_id: str, hashing: str, seconds: float) -> float:
         r, ln = np.zeros(episodes), np.zeros(episodes, np.int64)
         t0 = time.process_time()
         _, steps, _ = run_episodes(
-            ENVS[env_id], False, starts, 5000, -1, agent.state, agent.hsh, coder.kernel_args, agent.rng, r, ln
+            ENVS[env_id], False, starts, 5000, -1, agent.state, agent.tables, coder.kernel_args, agent.rng, r, ln
         )
         cpu = time.process_time() - t0
         if cpu >= seconds / 4:
@@ -266,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
             _minimal_rate(method, 0.0)
             for level in range(1, 6):
                 agent, coder, start = _agent(env_id, method)
-                _stage(level, ENVS[env_id], start, 10, agent.state, agent.hsh, coder.kernel_args, agent.rng)
+                _stage(level, ENVS[env_id], start, 10, agent.state, agent.tables, coder.kernel_args, agent.rng)
     paths = {
         "compiled": lambda env_id, m: _trial_rate(env_id, m, args.seconds),
         "compiled, 0.01 cut-off": lambda env_id, m: _trial_rate(env_id, m, args.seconds, trace_threshold=0.01),

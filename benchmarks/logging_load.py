@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+import sweep  # noqa: F401  (imported before MLflow: it turns MLflow's telemetry off, as in every process of the sweep)
+
 __all__ = ["main", "run_load"]
 
 SPEC = """\

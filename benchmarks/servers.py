@@ -231,6 +231,7 @@ def start_mlflow_server(
     # MLflow 3's job runner (GenAI scoring, trace archival: nothing a sweep uses) is seven more
     # processes, each importing MLflow while the server starts.
     env.setdefault("MLFLOW_SERVER_ENABLE_JOB_EXECUTION", "false")
+    env.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")  # as cluster.yaml's server (sweep/__init__ says why)
     admin = None
     if auth_db_uri is not None:
         ini = configparser.ConfigParser(interpolation=None)

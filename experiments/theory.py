@@ -502,7 +502,7 @@ def sample_pairs(mdp: RandomMDP, samples: int, seed: int) -> np.ndarray:
 
 @functools.cache
 def _segment_kernel():
-    from agents.sarsa import q_value, td_update
+    from agents.sarsa import q_value, update
 
     @nb.njit(cache=False)
     def learn_segment(state, pairs, t0, t1, idx, sgn, k, rewards, gamma, alpha0, tau):
@@ -511,8 +511,8 @@ def _segment_kernel():
         for t in range(t0, t1):
             i = pairs[t]
             j = pairs[t + 1]
-            delta = rewards[i] + gamma * q_value(state, idx[j], sgn[j], k) - q_value(state, idx[i], sgn[i], k)
-            td_update(state, idx[i], sgn[i], k, alpha0 * tau / (tau + t) * delta / k)
+            delta = rewards[i] + gamma * q_value(state, idx[j], sgn[j], 0, k) - q_value(state, idx[i], sgn[i], 0, k)
+            update(state, idx[i], sgn[i], 0, k, alpha0 * tau / (tau + t) * delta / k)
 
     return learn_segment
 
@@ -531,7 +531,7 @@ def _learner_run(
 ) -> list[np.ndarray]:
     """theta~_t (materialised) at each checkpoint t, from theta~_0 = 0, with exact traces (no cut-off).
 
-    The trajectory is one continuing walk (no episode ends), so ``end_traces`` is never needed.
+    The trajectory is one continuing walk (no episode ends), so ``clear_traces`` is never needed.
     """
     from agents.sarsa import make_agent_state, weights
 

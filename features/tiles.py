@@ -29,26 +29,33 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
-__all__ = ["TileCoder", "tile_ids", "displacements"]
+__all__ = ["TileCoder", "TileArrays", "tile_ids", "displacements"]
+
+
+class TileArrays(NamedTuple):
+    """A tile coder as the compiled ``tile_ids`` takes it (``TileCoder.kernel_args``)."""
+
+    low: np.ndarray  # float64[d]: the box's lower bounds
+    high: np.ndarray  # float64[d]: its upper bounds
+    inv_width: np.ndarray  # float64[d]: reciprocal tile widths
+    offsets: np.ndarray  # float64[d, tilings]: each tiling's displacement in tile widths, contiguous along tilings
+    strides: np.ndarray  # int64[d]: C-order strides of one tiling's grid
+    bins: np.ndarray  # int64[d]: tiles per dimension
 
 
 @nb.njit(cache=True)
-def tile_ids(x, low, high, inv_width, offsets, strides, bins, out):
-    """Write the ``tilings`` active feature ids of observation ``x`` into ``out`` (compiled form).
+def tile_ids(x, tiles, out):
+    """Write the ``tilings`` active feature ids of observation ``x`` (float64[d]) into ``out`` (int64[tilings]).
 
-    Args:
-      x: float64[d] observation.
-      low, high, inv_width: float64[d] box bounds and reciprocal tile widths.
-      offsets: float64[d, tilings] displacement of each tiling, in tile widths, dimension by dimension
-        (``TileCoder.offsets`` transposed: contiguous along the tilings, the loop the compiler vectorises).
-      strides: int64[d] C-order strides of one tiling's grid.
-      bins: int64[d] tiles per dimension.
-      out: int64[tilings] destination.
+    ``tiles`` is the coder's ``TileArrays``; its offsets are ``TileCoder.offsets`` transposed, contiguous along
+    the tilings, the loop the compiler vectorises.
     """
+    low, high, inv_width, offsets, strides, bins = tiles
     n_tilings = offsets.shape[1]
     per_tiling = strides[0] * bins[0]
     for t in range(n_tilings):
@@ -164,15 +171,15 @@ class TileCoder:
         return self._arrays["offsets"]
 
     @property
-    def kernel_args(self) -> tuple[np.ndarray, ...]:
-        """(low, high, inv_width, offsets[d, tilings], strides, bins), the arrays ``tile_ids`` takes."""
+    def kernel_args(self) -> TileArrays:
+        """The arrays ``tile_ids`` takes."""
         a = self._arrays
-        return a["low"], a["high"], a["inv_width"], a["offsets_by_dim"], a["strides"], a["bins"]
+        return TileArrays(a["low"], a["high"], a["inv_width"], a["offsets_by_dim"], a["strides"], a["bins"])
 
     def ids(self, x) -> np.ndarray:
         """Active feature ids (one per tiling) of one observation."""
         out = np.empty(self.tilings, dtype=np.int64)
-        tile_ids(np.asarray(x, dtype=np.float64).reshape(-1), *self.kernel_args, out)
+        tile_ids(np.asarray(x, dtype=np.float64).reshape(-1), self.kernel_args, out)
         return out
 
     def ids_batch(self, xs) -> np.ndarray:

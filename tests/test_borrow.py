@@ -6,8 +6,8 @@ import sys
 import numba as nb
 import numpy as np
 
-from agents.borrow import borrow
-from agents.sarsa import SarsaAgent, update
+from agents.borrow import borrow, borrow_all
+from agents.sarsa import SarsaAgent, step
 from features.hashing import Hasher
 
 
@@ -29,21 +29,20 @@ def test_a_borrowed_view_reads_and_writes_its_owner_and_leaks_nothing():
     assert (sys.getrefcount(a), sys.getrefcount(a.base)) == counts
 
 
-# The learner's update, inlined into a loop as trials.loops inlines it: numba's pruning leaves
-# reference counting in the loop on owned arrays, and none on borrowed ones.
+# The learner's step, inlined into a loop as trials.loops inlines it: numba's pruning leaves reference
+# counting in the loop on an owned state, and none on a borrowed one.
 @nb.njit
-def _loop_borrowed(n, b, tr, tg, lv, sl, status, s, idx, sgn):
-    b, tr, tg, lv, sl, idx, sgn = borrow(b), borrow(tr), borrow(tg), borrow(lv), borrow(sl), borrow(idx), borrow(sgn)
-    v = borrow(status)[0]
+def _loop_borrowed(n, agent, tables, ids, idx, sgn, q, rng):
+    agent, tables = borrow_all(agent), borrow_all(tables)
+    ids, idx, sgn, q, rng = borrow(ids), borrow(idx), borrow(sgn), borrow(q), borrow(rng)
     for _ in range(n):
-        update(b, tr, tg, lv, sl, v, s, idx, sgn, 0, idx.shape[0], 0.01)
+        step(agent, tables, -1.0, ids, ids.shape[0], idx, sgn, q, rng)
 
 
 @nb.njit
-def _loop_owned(n, b, tr, tg, lv, sl, status, s, idx, sgn):
-    v = status[0]
+def _loop_owned(n, agent, tables, ids, idx, sgn, q, rng):
     for _ in range(n):
-        update(b, tr, tg, lv, sl, v, s, idx, sgn, 0, idx.shape[0], 0.01)
+        step(agent, tables, -1.0, ids, ids.shape[0], idx, sgn, q, rng)
 
 
 def _refcount_calls(fn, *args) -> int:
@@ -53,21 +52,11 @@ def _refcount_calls(fn, *args) -> int:
     return body.count("@NRT_incref") + body.count("@NRT_decref")
 
 
-def test_a_loop_over_borrowed_arrays_compiles_without_reference_counting():
+def test_a_loop_over_a_borrowed_state_compiles_without_reference_counting():
     def args(agent):
-        st = agent.state
-        return (
-            100,
-            st.base,
-            st.trace,
-            st.trace_g,
-            st.live,
-            st.slot,
-            st.status,
-            st.settings,
-            np.array([1, 5], np.int64),
-            np.array([1.0, -1.0]),
-        )
+        ids = np.array([1, 5], np.int64)
+        agent.begin_episode(ids)
+        return 100, agent.state, agent.tables, ids, agent.idx, agent.sgn, agent.q, agent.rng
 
     owned, borrowed = (
         SarsaAgent(
@@ -78,12 +67,12 @@ def test_a_loop_over_borrowed_arrays_compiles_without_reference_counting():
             alpha=0.1,
             gamma=1.0,
             lambda_=0.9,
-            epsilon=0.0,
+            epsilon=0.1,
             n_state_features=10,
         )
         for _ in range(2)
     )
-    assert _refcount_calls(_loop_owned, *args(owned)) > 0  # what borrowing removes (20 calls, measured)
+    assert _refcount_calls(_loop_owned, *args(owned)) > 0  # what borrowing removes
     assert _refcount_calls(_loop_borrowed, *args(borrowed)) == 0
     # the same arithmetic either way
     for name in ("base", "trace", "trace_g", "live", "slot"):

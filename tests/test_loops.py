@@ -30,7 +30,7 @@ def _trained_mountain_car_agent(epsilon: float):
     def run(n: int):
         r, ln = np.zeros(n), np.zeros(n, dtype=np.int64)
         ran, steps, copied = run_episodes(
-            MOUNTAIN_CAR, False, starts[:n], 5000, -1, agent.state, agent.hsh, coder.kernel_args, agent.rng, r, ln
+            MOUNTAIN_CAR, False, starts[:n], 5000, -1, agent.state, agent.tables, coder.kernel_args, agent.rng, r, ln
         )
         return r[:ran], ln[:ran], steps, copied
 

@@ -162,7 +162,7 @@ def test_opt_in_threshold_is_the_dense_cut_off(method, layout, replacing, tabula
         trace_threshold=0.05,
         n_state_features=N_IDS if tabulated else None,
     )
-    assert (agent.hsh.buckets.size > 0) == tabulated
+    assert (agent.tables.buckets.size > 0) == tabulated
     episodes = _random_episodes(4, 40, k, seed=2)
     actions, q_agent = _play(agent, episodes)
     expected, q_dense = _dense_sarsa(

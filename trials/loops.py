@@ -14,15 +14,17 @@ them all).  Any random draw, any learning, or a different start, and every episo
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba as nb
 import numpy as np
 
-from agents.borrow import borrow
-from agents.sarsa import block, sarsa_act, sarsa_begin, sarsa_end
+from agents.borrow import borrow, borrow_all
+from agents.sarsa import begin_episode, block, end_episode, step
 from envs import dynamics
 from features.tiles import tile_ids
 
-__all__ = ["run_episodes"]
+__all__ = ["run_episodes", "Scratch"]
 
 
 @nb.njit(cache=True, inline="always")
@@ -33,6 +35,17 @@ def _same_start(starts, a, b):
     return True
 
 
+class Scratch(NamedTuple):
+    """The loop's working arrays, owned by ``run_episodes`` for the whole call so that ``_loop`` may borrow them."""
+
+    obs: np.ndarray  # float64[obs_dim]: the observation the tiles are cut from
+    ids: np.ndarray  # int64[k]: the active state-feature ids
+    idx: np.ndarray  # int64[n_actions * entries]: phi~(s, a) of every action, buckets
+    sgn: np.ndarray  # float64[n_actions * entries]: and signs
+    q: np.ndarray  # float64[n_actions]: Q(s, .)
+    state: np.ndarray  # float64[state_dim]: the environment's state
+
+
 @nb.njit(cache=True)
 def run_episodes(
     env,
@@ -41,7 +54,7 @@ def run_episodes(
     max_episode_steps,
     step_budget,
     agent,
-    hsh,
+    tables,
     tiles,
     rng,
     returns,
@@ -59,108 +72,35 @@ def run_episodes(
       variant: the dynamics variant (``CompiledEnv.variant``: Acrobot's nips equations when True).
       starts: float64[n, state_dim] start states.
       agent: the ``agents.sarsa.AgentState``.
-      hsh: the ``agents.sarsa.HashTables``.
-      tiles: the tuple ``TileCoder.kernel_args``.
+      tables: the ``agents.sarsa.HashTables``.
+      tiles: the ``features.tiles.TileArrays`` (``TileCoder.kernel_args``).
       rng: uint64[1] agent random state.
       returns, lengths: float64[n] / int64[n] outputs.
     """
-    low, high, inv_width, offsets, strides, bins = tiles
-    k = offsets.shape[1]
     n_actions = agent.settings.n_actions
-    # Scratch arrays, owned here for the whole call, so that the loop may borrow them.
-    obs = np.zeros(low.shape[0], dtype=np.float64)
-    ids = np.zeros(k, dtype=np.int64)
+    k = tiles.offsets.shape[1]
     entries = block(agent.settings, k)  # entries of phi~(s, a): k, or k + 1 under the action-bias ablation
-    idx = np.zeros(n_actions * entries, dtype=np.int64)
-    sgn = np.zeros(n_actions * entries, dtype=np.float64)
-    q = np.zeros(n_actions, dtype=np.float64)
-    state = np.zeros(starts.shape[1], dtype=np.float64)
+    scratch = Scratch(
+        obs=np.zeros(tiles.low.shape[0], dtype=np.float64),
+        ids=np.zeros(k, dtype=np.int64),
+        idx=np.zeros(n_actions * entries, dtype=np.int64),
+        sgn=np.zeros(n_actions * entries, dtype=np.float64),
+        q=np.zeros(n_actions, dtype=np.float64),
+        state=np.zeros(starts.shape[1], dtype=np.float64),
+    )
     return _loop(
-        env,
-        variant,
-        starts,
-        max_episode_steps,
-        step_budget,
-        agent.base,
-        agent.trace,
-        agent.trace_g,
-        agent.live,
-        agent.slot,
-        agent.cur_idx,
-        agent.cur_sgn,
-        agent.status,
-        agent.settings,
-        hsh.params,
-        hsh.buckets,
-        hsh.signs,
-        low,
-        high,
-        inv_width,
-        offsets,
-        strides,
-        bins,
-        rng,
-        returns,
-        lengths,
-        obs,
-        ids,
-        idx,
-        sgn,
-        q,
-        state,
+        env, variant, starts, max_episode_steps, step_budget, agent, tables, tiles, rng, returns, lengths, scratch
     )
 
 
 @nb.njit(cache=True)
-def _loop(
-    env,
-    variant,
-    starts,
-    max_episode_steps,
-    step_budget,
-    b,
-    tr,
-    tg,
-    lv,
-    sl,
-    ci,
-    cs,
-    status,
-    s,
-    params,
-    tab_b,
-    tab_s,
-    low,
-    high,
-    inv_width,
-    offsets,
-    strides,
-    bins,
-    rng,
-    returns,
-    lengths,
-    obs,
-    ids,
-    idx,
-    sgn,
-    q,
-    state,
-):
-    """``run_episodes`` over the unpacked state, every array borrowed (``agents.borrow``): its caller owns them."""
-    b, tr, tg, lv, sl, ci, cs = borrow(b), borrow(tr), borrow(tg), borrow(lv), borrow(sl), borrow(ci), borrow(cs)
-    params, tab_b, tab_s = borrow(params), borrow(tab_b), borrow(tab_s)
-    low, high, inv_width, offsets, strides, bins = (
-        borrow(low),
-        borrow(high),
-        borrow(inv_width),
-        borrow(offsets),
-        borrow(strides),
-        borrow(bins),
-    )
+def _loop(env, variant, starts, max_episode_steps, step_budget, agent, tables, tiles, rng, returns, lengths, scratch):
+    """``run_episodes`` on borrowed arrays (``agents.borrow``): its caller owns every one of them."""
+    agent, tables, tiles, scratch = borrow_all(agent), borrow_all(tables), borrow_all(tiles), borrow_all(scratch)
     starts, rng, returns, lengths = borrow(starts), borrow(rng), borrow(returns), borrow(lengths)
-    obs, ids, idx, sgn, q, state = borrow(obs), borrow(ids), borrow(idx), borrow(sgn), borrow(q), borrow(state)
-    v = status[0]
-    k = offsets.shape[1]
+    obs, ids, idx, sgn, q, state = scratch.obs, scratch.ids, scratch.idx, scratch.sgn, scratch.q, scratch.state
+    status = agent.status[0]
+    k = tiles.offsets.shape[1]
     n = starts.shape[0]
     total = 0
     copied = 0
@@ -168,10 +108,10 @@ def _loop(
     while ep < n:
         state[:] = starts[ep]
         draws_before = rng[0]
-        learning_before = v.learning
+        learning_before = status.learning
         dynamics.observe(env, state, obs, True)
-        tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
-        a = sarsa_begin(b, tr, tg, lv, sl, ci, cs, v, s, params, tab_b, tab_s, ids, k, idx, sgn, q, rng)
+        tile_ids(obs, tiles, ids)
+        a = begin_episode(agent, tables, ids, k, idx, sgn, q, rng)
         ret = 0.0
         t = 0
         cut = False  # stopped by the step budget: not a finished episode
@@ -180,18 +120,18 @@ def _loop(
             ret += r
             t += 1
             if terminated:
-                sarsa_end(b, tr, tg, lv, sl, ci, cs, v, s, r)
+                end_episode(agent, r)
                 break
             dynamics.observe(env, state, obs, False)
-            tile_ids(obs, low, high, inv_width, offsets, strides, bins, ids)
-            a = sarsa_act(b, tr, tg, lv, sl, ci, cs, v, s, params, tab_b, tab_s, r, ids, k, idx, sgn, q, rng)
-            if t >= max_episode_steps or v.diverged:
+            tile_ids(obs, tiles, ids)
+            a = step(agent, tables, r, ids, k, idx, sgn, q, rng)
+            if t >= max_episode_steps or status.diverged:
                 break
             if 0 <= step_budget <= total + t:
                 cut = True
                 break
         total += t
-        if v.diverged or cut:
+        if status.diverged or cut:
             return ep, total, copied
         returns[ep] = ret
         lengths[ep] = t

@@ -176,7 +176,7 @@ class _Compiled:
                 self.config.max_episode_steps,
                 remaining,
                 a.state,
-                a.hsh,
+                a.tables,
                 self.coder.kernel_args,
                 a.rng,
                 returns[done : done + n],
