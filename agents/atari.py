@@ -427,13 +427,6 @@ class AtariAgent:
         args = (self.state, hasher.params, self.buffers, False, 0.0, e.prev, 0, 0, self.q, self.rng)
         self._atari_step = atari_step.compile(tuple(nb.typeof(x) for x in args))
 
-    # The buffers under the names that ``hashed_state``'s callers (tests, benchmarks) pass.
-    ext = property(lambda self: self.buffers.ext)
-    cache = property(lambda self: self.buffers.cache)
-    pos = property(lambda self: self.buffers.pos)
-    feat_b = property(lambda self: self.buffers.feat_b)
-    feat_w = property(lambda self: self.buffers.feat_w)
-
     @property
     def diverged(self) -> bool:
         return bool(self.state.status[0]["diverged"])

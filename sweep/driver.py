@@ -43,7 +43,7 @@ import threading
 import time
 import uuid
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any
 
@@ -169,7 +169,6 @@ class Driver:
         (``embedded_ray_options``), unless ``RAY_ADDRESS`` is set or this process is already connected.
     :param max_concurrent: most trial actors at once (default: the cluster's CPUs).
     :param out: where the progress bar goes (stderr); the summary goes to ``summary_out``.
-    :param on_tick: called with the driver on every scheduling step (tests use it to kill things).
     :param tracking_wait: how long to wait for a tracking server that is starting (seconds).
     :param only: run only part of the grid, ``["m=100,153", ...]`` (``spec.select_trials``; a bad
         one raises ``SpecError``); counts, the summary and the exit code are then over that part.
@@ -186,7 +185,6 @@ class Driver:
         max_concurrent: int | None = None,
         out: IO[str] | None = None,
         summary_out: IO[str] | None = None,
-        on_tick: Callable[[Driver], None] | None = None,
         tracking_wait: float = SERVER_WAIT_SECONDS,
         only: Sequence[str] = (),
     ) -> None:
@@ -200,7 +198,6 @@ class Driver:
         self.max_concurrent = max_concurrent
         self.out = out if out is not None else sys.stderr
         self.summary_out = summary_out if summary_out is not None else sys.stdout
-        self.on_tick = on_tick
         self.tracking_wait = tracking_wait
         self.console = Console(self.out)
         self._ray_address = address or os.environ.get("RAY_ADDRESS") or None
@@ -472,8 +469,6 @@ class Driver:
                     self._handle(set(ready) | set(more))
             else:
                 time.sleep(0.2)
-            if self.on_tick is not None:
-                self.on_tick(self)
             self._draw()
 
     def _grow(self) -> None:

@@ -54,25 +54,25 @@ def test_cached_aggregated_features_equal_eq4_on_real_frames():
             screen,
             row,
             col,
-            agent.ext,
-            agent.cache,
+            agent.buffers.ext,
+            agent.buffers.cache,
             hasher.code,
             hasher.params,
             hasher.m,
-            agent.pos,
-            agent.feat_b,
-            agent.feat_w,
+            agent.buffers.pos,
+            agent.buffers.feat_b,
+            agent.buffers.feat_w,
         )
         ids = fa.extract(screen, avatar)
         expected = np.bincount(hasher.buckets(ids), weights=hasher.signs(ids), minlength=hasher.m)
         got = np.zeros(hasher.m)
-        np.add.at(got, agent.feat_b[:n], agent.feat_w[:n])
+        np.add.at(got, agent.buffers.feat_b[:n], agent.buffers.feat_w[:n])
         assert k == ids.size
-        assert len(set(agent.feat_b[:n].tolist())) == n  # each bucket once
+        assert len(set(agent.buffers.feat_b[:n].tolist())) == n  # each bucket once
         np.testing.assert_array_equal(got, expected)
         checked_with_avatar += avatar is not None
     assert checked_with_avatar > 20
-    assert np.all(agent.pos == -1)
+    assert np.all(agent.buffers.pos == -1)
 
 
 def _played(game: str, steps: int, seed: int) -> tuple[list, list]:
@@ -116,18 +116,26 @@ def test_hashed_state_equals_its_reference_bit_for_bit_in_order(method):
         row, col = avatar if avatar is not None else (-1, -1)
         args = (screen, row, col)
         got = hashed_state(
-            *args, fast.ext, fast.cache, hasher.code, hasher.params, hasher.m, fast.pos, fast.feat_b, fast.feat_w
+            *args,
+            fast.buffers.ext,
+            fast.buffers.cache,
+            hasher.code,
+            hasher.params,
+            hasher.m,
+            fast.buffers.pos,
+            fast.buffers.feat_b,
+            fast.buffers.feat_w,
         )
         want = hashed_state_reference(
             *args, slow_ext, slow_cache, hasher.code, hasher.params, hasher.m, slow_pos, slow_b, slow_w
         )
         assert got == want, i
         n = got[1]
-        np.testing.assert_array_equal(fast.feat_b[:n], slow_b[:n])
-        np.testing.assert_array_equal(fast.feat_w[:n].view(np.int64), slow_w[:n].view(np.int64))
+        np.testing.assert_array_equal(fast.buffers.feat_b[:n], slow_b[:n])
+        np.testing.assert_array_equal(fast.buffers.feat_w[:n].view(np.int64), slow_w[:n].view(np.int64))
         moved += i > 0 and avatar is not None and avatars[i - 1] is not None and avatar != avatars[i - 1]
     assert moved > 20
-    assert np.all(fast.pos == -1)
+    assert np.all(fast.buffers.pos == -1)
 
 
 @pytest.mark.parametrize("n_actions", [18, 5])

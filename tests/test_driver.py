@@ -92,8 +92,28 @@ PARAMS = {
 # ----------------------------------------------------------------------------------- helpers
 
 
+class _FaultyDriver(Driver):
+    """A driver that calls ``fault(driver)`` at every step of its scheduling loop, after the step's
+    work and before it draws the progress bar: the tests' way in, which leaves the driver itself plain."""
+
+    def __init__(self, *args, fault, **kw):
+        super().__init__(*args, **kw)
+        self._fault = fault
+
+    def _draw(self, final: bool = False) -> None:
+        if not final:
+            self._fault(self)
+        super()._draw(final=final)
+
+
+def _driver(spec, uri, on_tick=None, **kw):
+    if on_tick is None:
+        return Driver(spec, uri, **kw)
+    return _FaultyDriver(spec, uri, fault=on_tick, **kw)
+
+
 def _run(spec, uri, **kw):
-    return Driver(spec, uri, out=io.StringIO(), summary_out=io.StringIO(), **kw).run()
+    return _driver(spec, uri, out=io.StringIO(), summary_out=io.StringIO(), **kw).run()
 
 
 def _trial_runs(uri, name):
@@ -374,7 +394,7 @@ def test_a_store_deleted_mid_sweep_fails_loudly(ray_local, tracking_uri, tmp_pat
             removed.append(True)
 
     out = io.StringIO()
-    stats = Driver(spec, tracking_uri, out=out, summary_out=out, on_tick=delete_store, max_concurrent=1).run()
+    stats = _driver(spec, tracking_uri, out=out, summary_out=out, on_tick=delete_store, max_concurrent=1).run()
     assert removed
     assert stats.exit_code == 1
     assert "was deleted or replaced while the sweep ran" in (stats.store_error or "")
@@ -792,7 +812,7 @@ def test_an_interrupt_counts_what_the_store_holds(ray_local, tracking_uri):
             os.kill(os.getpid(), signal.SIGINT)
 
     out = io.StringIO()
-    stats = Driver(spec, tracking_uri, out=out, summary_out=out, on_tick=interrupt, max_concurrent=1).run()
+    stats = _driver(spec, tracking_uri, out=out, summary_out=out, on_tick=interrupt, max_concurrent=1).run()
     assert stats.interrupted and stats.exit_code == 130
     held = sum(_finished_per_key(tracking_uri, "count").values())
     assert 1 <= held < len(spec.trials)
@@ -813,7 +833,7 @@ def test_artifacts_removed_mid_sweep_fail_the_sweep_and_the_rerun_runs_those_tri
             shutil.rmtree(mlruns)
 
     out = io.StringIO()
-    stats = Driver(spec, tracking_uri, out=out, summary_out=out, on_tick=remove, max_concurrent=1).run()
+    stats = _driver(spec, tracking_uri, out=out, summary_out=out, on_tick=remove, max_concurrent=1).run()
     assert removed
     assert stats.exit_code == 1, out.getvalue()
     assert "lost their artifacts" in (stats.store_error or "") and "ERROR:" in out.getvalue()
@@ -960,7 +980,7 @@ def test_a_full_disk_stops_the_sweep_with_one_message_and_the_rerun_resumes(ray_
 
     out = io.StringIO()
     with pytest.raises(StoreDamaged) as info:
-        Driver(spec, uri, out=out, summary_out=out, on_tick=fill, max_concurrent=1).run()
+        _driver(spec, uri, out=out, summary_out=out, on_tick=fill, max_concurrent=1).run()
     message = str(info.value)
     assert message.startswith(f"the store {uri} ran out of disk space (") and "run the same command again" in message
     assert "Traceback" not in out.getvalue() and len(out.getvalue().splitlines()) < 10, out.getvalue()
