@@ -72,7 +72,7 @@ from features.hashing import Hasher, bucket, sign
 
 __all__ = [
     "AgentState",
-    "Settings",
+    "AgentSettings",
     "STATUS",
     "HashTables",
     "SarsaAgent",
@@ -106,7 +106,7 @@ The cancellation error in ``P_i G - R_i`` scales with it (about 2^12 * 2^-53 of 
 LAYOUT_CODES = {"per_action": 0, "shared": 1}
 
 
-class Settings(NamedTuple):
+class AgentSettings(NamedTuple):
     """An agent's fixed settings (scalars only, so that numba passes them for free)."""
 
     method: int  # features.hashing code
@@ -158,7 +158,7 @@ class AgentState(NamedTuple):
     cur_idx: np.ndarray  # int64[max_active]: phi~(s_t, a_t), which the next update runs along
     cur_sgn: np.ndarray  # float64[max_active]
     status: np.ndarray  # STATUS[1]
-    settings: Settings
+    settings: AgentSettings
 
 
 class HashTables(NamedTuple):
@@ -622,7 +622,7 @@ def make_agent_state(
     status[0]["learning"] = alpha > 0
     status[0]["q_low"] = np.inf
     status[0]["q_high"] = -np.inf
-    settings = Settings(
+    settings = AgentSettings(
         method=int(hasher.code),
         m=int(hasher.m),
         shared=shared,
