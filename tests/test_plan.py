@@ -43,7 +43,7 @@ def test_the_plan_the_memory_check_and_the_agent_agree_on_the_table(settings, we
     agent = make_agent(plan)
     state = agent.state
     assert {a.shape[0] for a in (state.base, state.trace, state.trace_g, state.live, state.slot)} == {weights}
-    assert agent.hsh.buckets.shape[0] == plan.tabulated_keys
+    assert agent.tables.buckets.shape[0] == plan.tabulated_keys
     keys = plan.n_state_features * (plan.n_actions if plan.layout == "shared" else 1)
     assert plan.tabulated_keys == keys  # small enough to tabulate
     if plan.hashing == "none":
