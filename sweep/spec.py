@@ -462,7 +462,7 @@ class _Parser:
         given_kind = self._features(doc.get("features", {}))
         for key in _FLAT_KEYS:
             if key in doc:
-                self._setting(key, doc[key])
+                self._record_setting(key, doc[key])
 
         cases = self._cases(doc.get("cases"))
         kind = self._feature_kind(given_kind, cases)
@@ -516,7 +516,7 @@ class _Parser:
             raise SpecError("env.id", "required: a gymnasium environment id, or a list of them")
         for key in _ENV_KEYS:
             if key in env:
-                self._setting(f"env.{key}", env[key])
+                self._record_setting(f"env.{key}", env[key])
 
     def _features(self, features: Any) -> str | None:
         """Record the tile settings; return the given ``features.kind``, or None if it is left out."""
@@ -534,7 +534,7 @@ class _Parser:
             raise SpecError("features.kind", f"must be one of {', '.join(FEATURE_KINDS)}; got {_show(kind)}")
         for key in ("tilings", "bins", "low", "high"):
             if key in features:
-                self._setting(f"features.{key}", features[key])
+                self._record_setting(f"features.{key}", features[key])
         return kind
 
     def _feature_kind(self, given: str | None, cases: list[dict[str, tuple[Any, str]]]) -> str:
@@ -579,7 +579,7 @@ class _Parser:
             self.fixed["eval_episodes"] = (default_eval_episodes(atari[0][0]), "eval_episodes")
         return kind
 
-    def _setting(self, key: str, value: Any) -> None:
+    def _record_setting(self, key: str, value: Any) -> None:
         """Record one top-level setting: a list at a grid key is an axis, anything else is fixed."""
         if key in GRID_KEYS and isinstance(value, list):
             if not value:

@@ -111,7 +111,7 @@ class Setting:
     help: str
 
 
-def _setting(
+def _field(
     default: Any,
     *,
     key: Any = "",
@@ -199,38 +199,38 @@ class TrialConfig:
         the hash (alpha is still divided by the k tiles).
     """
 
-    env_id: str = _setting("MountainCar-v0", key="env.id", flag="--env", case=True, grid=True, help="a gymnasium id")
-    hashing: str = _setting("tug_of_war", choices=METHODS, case=True, grid=True, help="hash method")
-    m: int = _setting(1000, case=True, grid=True, help="hash table size (per action under layout per_action)")
-    alpha: float = _setting(0.5, case=True, grid=True, help="step size, divided by the active features")
-    lambda_: float = _setting(0.9, key="lambda", case=True, help="trace decay")
-    gamma: float = _setting(1.0, case=True, help="discount")
-    epsilon: float = _setting(0.0, case=True, help="exploration rate")
-    episodes: int = _setting(500, help="training episodes, at most")
-    eval_episodes: int = _setting(100, help="evaluation episodes with alpha = 0 (0 for Atari, scored on training)")
-    seed: int = _setting(0, key=None, help="trial seed")
-    hash_seed: int | None = _setting(None, key=None, help="hash seed (default: derived from the seed)")
-    tilings: int | None = _setting(None, key="features.tilings", only="tiles", help="tilings (default: per env)")
-    bins: int | tuple[int, ...] | None = _setting(
+    env_id: str = _field("MountainCar-v0", key="env.id", flag="--env", case=True, grid=True, help="a gymnasium id")
+    hashing: str = _field("tug_of_war", choices=METHODS, case=True, grid=True, help="hash method")
+    m: int = _field(1000, case=True, grid=True, help="hash table size (per action under layout per_action)")
+    alpha: float = _field(0.5, case=True, grid=True, help="step size, divided by the active features")
+    lambda_: float = _field(0.9, key="lambda", case=True, help="trace decay")
+    gamma: float = _field(1.0, case=True, help="discount")
+    epsilon: float = _field(0.0, case=True, help="exploration rate")
+    episodes: int = _field(500, help="training episodes, at most")
+    eval_episodes: int = _field(100, help="evaluation episodes with alpha = 0 (0 for Atari, scored on training)")
+    seed: int = _field(0, key=None, help="trial seed")
+    hash_seed: int | None = _field(None, key=None, help="hash seed (default: derived from the seed)")
+    tilings: int | None = _field(None, key="features.tilings", only="tiles", help="tilings (default: per env)")
+    bins: int | tuple[int, ...] | None = _field(
         None, key="features.bins", only="tiles", help="tiles per dimension, N or N1,N2,... (default: per env)"
     )
-    low: tuple[float, ...] | None = _setting(None, key="features.low", only="tiles", help="tile lower bounds")
-    high: tuple[float, ...] | None = _setting(None, key="features.high", only="tiles", help="tile upper bounds")
-    traces: str = _setting("accumulating", choices=TRACES, case=True, help="eligibility traces")
+    low: tuple[float, ...] | None = _field(None, key="features.low", only="tiles", help="tile lower bounds")
+    high: tuple[float, ...] | None = _field(None, key="features.high", only="tiles", help="tile upper bounds")
+    traces: str = _field("accumulating", choices=TRACES, case=True, help="eligibility traces")
     # legacy: runs recorded before this setting existed dropped traces below 0.01 (the old learner).
-    trace_threshold: float = _setting(
+    trace_threshold: float = _field(
         0.0,
         case=True,
         legacy="0.01",
         help="drop traces below this magnitude (0: exact traces; 0.01 reproduces results before the exact learner)",
     )
-    layout: str = _setting("per_action", choices=LAYOUTS, case=True, help="action layout")
-    max_episode_steps: int = _setting(5000, key="env.max_episode_steps", only="tiles", help="episode cap")
-    max_steps: int | None = _setting(None, only="tiles", help="budget of training agent steps")
-    max_frames: int | None = _setting(None, only="atari", help="budget of training emulator frames (5 per step)")
-    protocol: str = _setting("paper", choices=PROTOCOLS, only="atari", help="Atari emulator protocol")
-    path: str = _setting("auto", choices=PATHS, help="which episode loop runs the trial")
-    env_kwargs: dict[str, Any] = _setting(
+    layout: str = _field("per_action", choices=LAYOUTS, case=True, help="action layout")
+    max_episode_steps: int = _field(5000, key="env.max_episode_steps", only="tiles", help="episode cap")
+    max_steps: int | None = _field(None, only="tiles", help="budget of training agent steps")
+    max_frames: int | None = _field(None, only="atari", help="budget of training emulator frames (5 per step)")
+    protocol: str = _field("paper", choices=PROTOCOLS, only="atari", help="Atari emulator protocol")
+    path: str = _field("auto", choices=PATHS, help="which episode loop runs the trial")
+    env_kwargs: dict[str, Any] = _field(
         None,
         key="env.kwargs",
         flag="--env-kwarg",
@@ -239,7 +239,7 @@ class TrialConfig:
         help="extra keyword arguments for gymnasium.make, KEY=VALUE (repeatable)",
     )
     # Last, so that the trial keys of cases that pin it name it after every older setting.
-    action_bias: str = _setting(
+    action_bias: str = _field(
         "none",
         choices=ACTION_BIAS,
         case=True,
@@ -314,7 +314,7 @@ class TrialConfig:
         return d
 
 
-def _settings() -> tuple[Setting, ...]:
+def _collect_settings() -> tuple[Setting, ...]:
     out = []
     types = typing.get_type_hints(TrialConfig)  # the annotations are strings (``from __future__``)
     for f in fields(TrialConfig):
@@ -341,7 +341,7 @@ def _settings() -> tuple[Setting, ...]:
     return tuple(out)
 
 
-SETTINGS = _settings()
+SETTINGS = _collect_settings()
 """Every ``TrialConfig`` setting, in field order, with its sweep-file key, MLflow param and CLI flag."""
 
 _BY_FIELD = {s.field: s for s in SETTINGS}
