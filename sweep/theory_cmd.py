@@ -310,40 +310,63 @@ def _plot_errors(pooled, facts, args, path: Path, draws=None) -> None:
     fig, axes = plt.subplots(2, cols, figsize=(5.2 * cols, 8.6), squeeze=False)
     q_norm = float(np.mean([f["q_norm"] for f in facts.values()]))
     for ax, lam in zip(axes[0], lambdas, strict=False):
-        sub = pooled[pooled["lambda"] == lam]
-        for method, g in sub.groupby("method"):
-            g = g.sort_values("m")
-            ax.plot(g["m"], g["mean_error"], marker="o", ms=3, **STYLES[method])
-            ax.fill_between(g["m"], g["q10_error"], g["q90_error"], color=STYLES[method]["color"], alpha=0.12)
-        ax.axhline(sub["full_error"].mean(), color="black", ls="--", lw=1, label="full vector")
-        ax.axhline(q_norm, color="grey", ls=":", lw=1, label="||Q^pi||_mu (the error of theta = 0)")
-        if lam == 1.0:
-            tow = sub[sub["method"] == "tug_of_war"].sort_values("m")
-            ax.plot(tow["m"], tow["rhs_stated"], color="purple", ls="-.", label="Theorem 2 RHS, eps(delta, m)")
-            ax.plot(tow["m"], tow["rhs_eps_star_mean"], color="purple", ls=":", label="RHS with the measured eps*")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("m")
-        ax.set_ylabel("||Phi~ theta~ - Q^pi||_mu")
-        ax.set_title(
-            f"lambda = {lam:g}"
-            + (": least squares, Theorem 2's quantity" if lam == 1.0 else ": TD fixed point")
-            + " (mean; band: 10-90% of draws)",
-            fontsize=9,
-        )
-        ax.grid(alpha=0.3, which="both")
+        _plot_error_against_m(ax, pooled[pooled["lambda"] == lam], lam, q_norm)
     lo, hi = axes[0][0].get_ylim()
     axes[0][0].set_ylim(lo, hi * 30)  # headroom above the bound's lines, for the legend
     axes[0][0].legend(fontsize=7, loc="upper right", ncol=2)
     top = pooled[pooled["lambda"] == lambdas[0]]
-    ax = axes[1][0]
+    _plot_eps_star(axes[1][0], top, args.delta)
+    _plot_difference_to_tug_of_war(axes[1][1], top, lambdas[0])
+    if draws is not None:
+        _plot_error_against_occupied(axes[1][2], draws, lambdas[0], args.features)
+    for extra in axes[0][len(lambdas) :]:
+        extra.axis("off")
+    fig.suptitle(
+        f"Exact fixed-point error against m: {len(facts)} random MDP(s), |S||A| = "
+        f"{args.states * args.actions}, n = {args.features}, k = {args.active}, gamma = {args.gamma:g}, "
+        f"{args.draws} hash draws per MDP and m",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _plot_error_against_m(ax, sub, lam: float, q_norm: float) -> None:
+    """One lambda's panel: each method's mean error against m with its 10-90% band, the full vector's
+    error and ||Q^pi||; at lambda = 1 also Theorem 2's bound, stated and with the measured eps*."""
+    for method, g in sub.groupby("method"):
+        g = g.sort_values("m")
+        ax.plot(g["m"], g["mean_error"], marker="o", ms=3, **STYLES[method])
+        ax.fill_between(g["m"], g["q10_error"], g["q90_error"], color=STYLES[method]["color"], alpha=0.12)
+    ax.axhline(sub["full_error"].mean(), color="black", ls="--", lw=1, label="full vector")
+    ax.axhline(q_norm, color="grey", ls=":", lw=1, label="||Q^pi||_mu (the error of theta = 0)")
+    if lam == 1.0:
+        tow = sub[sub["method"] == "tug_of_war"].sort_values("m")
+        ax.plot(tow["m"], tow["rhs_stated"], color="purple", ls="-.", label="Theorem 2 RHS, eps(delta, m)")
+        ax.plot(tow["m"], tow["rhs_eps_star_mean"], color="purple", ls=":", label="RHS with the measured eps*")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("m")
+    ax.set_ylabel("||Phi~ theta~ - Q^pi||_mu")
+    ax.set_title(
+        f"lambda = {lam:g}"
+        + (": least squares, Theorem 2's quantity" if lam == 1.0 else ": TD fixed point")
+        + " (mean; band: 10-90% of draws)",
+        fontsize=9,
+    )
+    ax.grid(alpha=0.3, which="both")
+
+
+def _plot_eps_star(ax, top, delta: float) -> None:
+    """Lemma 2's measured eps* against m per method (mean, dotted max), beside Theorem 2's eps(delta, m)."""
     if "eps_star_mean" in top:
         for method, g in top.groupby("method"):
             g = g.sort_values("m")
             ax.plot(g["m"], g["eps_star_mean"], marker="o", ms=3, **STYLES[method])
             ax.plot(g["m"], g["eps_star_max"], ls=":", color=STYLES[method]["color"])
         g = top[top["method"] == "tug_of_war"].sort_values("m")
-        ax.plot(g["m"], g["eps_stated"], color="purple", ls="-.", label=f"eps(delta = {args.delta:g}, m), Theorem 2")
+        ax.plot(g["m"], g["eps_stated"], color="purple", ls="-.", label=f"eps(delta = {delta:g}, m), Theorem 2")
         ax.legend(fontsize=7)
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -351,7 +374,10 @@ def _plot_errors(pooled, facts, args, path: Path, draws=None) -> None:
     ax.set_ylabel("eps* (Lemma 2)")
     ax.set_title("eps* = max |H phi.H theta - phi.theta| / (|phi||theta|) (dotted: max)", fontsize=9)
     ax.grid(alpha=0.3, which="both")
-    ax = axes[1][1]
+
+
+def _plot_difference_to_tug_of_war(ax, top, lam: float) -> None:
+    """Each other method's error minus tug-of-war's on the same MDP and draw, against m, +- 2 s.e."""
     for method, g in top.groupby("method"):
         if method == "tug_of_war":
             continue
@@ -370,36 +396,27 @@ def _plot_errors(pooled, facts, args, path: Path, draws=None) -> None:
     ax.set_xscale("log")
     ax.set_xlabel("m")
     ax.set_ylabel("error(method) - error(tug-of-war)")
-    ax.set_title(f"lambda = {lambdas[0]:g}: error - tug-of-war's, same MDP and draw (+- 2 s.e.)", fontsize=9)
+    ax.set_title(f"lambda = {lam:g}: error - tug-of-war's, same MDP and draw (+- 2 s.e.)", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="lower right")
-    ax = axes[1][2]
-    if draws is not None:
-        ms = sorted(draws["m"].unique())
-        m_show = min(ms, key=lambda m: abs(m - 2 * args.features))  # collisions common, but not everywhere
-        d = draws[(draws["lambda"] == lambdas[0]) & (draws["m"] == m_show)]
-        for method in ("tug_of_war", "ideal"):
-            g = d[d["method"] == method]
-            ax.scatter(
-                g["occupied"], g["error"], s=6, alpha=0.5, color=STYLES[method]["color"], label=STYLES[method]["label"]
-            )
-        ax.set_yscale("log")
-        ax.set_xlabel(f"occupied buckets of the n = {args.features} features (m = {m_show})")
-        ax.set_ylabel("||Phi~ theta~ - Q^pi||_mu")
-        ax.set_title(f"lambda = {lambdas[0]:g}, m = {m_show}: each draw, against its occupied buckets", fontsize=9)
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
-    for extra in axes[0][len(lambdas) :]:
-        extra.axis("off")
-    fig.suptitle(
-        f"Exact fixed-point error against m: {len(facts)} random MDP(s), |S||A| = "
-        f"{args.states * args.actions}, n = {args.features}, k = {args.active}, gamma = {args.gamma:g}, "
-        f"{args.draws} hash draws per MDP and m",
-        fontsize=10,
-    )
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+
+
+def _plot_error_against_occupied(ax, draws, lam: float, features: int) -> None:
+    """At lambda and the m nearest 2n, each tug-of-war and ideal draw's error against its occupied buckets."""
+    ms = sorted(draws["m"].unique())
+    m_show = min(ms, key=lambda m: abs(m - 2 * features))  # collisions common, but not everywhere
+    d = draws[(draws["lambda"] == lam) & (draws["m"] == m_show)]
+    for method in ("tug_of_war", "ideal"):
+        g = d[d["method"] == method]
+        ax.scatter(
+            g["occupied"], g["error"], s=6, alpha=0.5, color=STYLES[method]["color"], label=STYLES[method]["label"]
+        )
+    ax.set_yscale("log")
+    ax.set_xlabel(f"occupied buckets of the n = {features} features (m = {m_show})")
+    ax.set_ylabel("||Phi~ theta~ - Q^pi||_mu")
+    ax.set_title(f"lambda = {lam:g}, m = {m_show}: each draw, against its occupied buckets", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
 
 
 def _plot_convergence(conv, path: Path) -> None:
