@@ -182,6 +182,33 @@ def figure2_performance(
     t = trials[trials["env_id"].isin(FIGURE2_ENVS)]
     if t.empty:
         return pd.DataFrame(columns=cols)
+    t, rule, reading = _under_reading(t, at_cap, out_of_range)
+    random_steps = dict(random_steps or {})
+    rows = []
+    for (env_id, hashing, m), g in t.groupby(["env_id", "hashing", "m"], sort=True):
+        cap = int(g["max_episode_steps"].iloc[0])
+        if env_id not in random_steps:
+            random_steps[env_id] = random_agent_steps(env_id, cap, g["env_kwargs"].iloc[0])
+        candidates, diverged = _alpha_candidates(g, at_cap)
+        alphas = sorted(g["alpha"].unique())
+        row = dict(
+            env_id=env_id, hashing=hashing, m=int(m), alphas=alpha_list(alphas), selected_by=rule, reading=reading
+        )
+        row.update(diverged_alphas=alpha_list(diverged), max_episode_steps=cap, random_agent_steps=random_steps[env_id])
+        if candidates:
+            row.update(_point(t, env_id, hashing, m, min(candidates), alphas, cap))
+        else:
+            row.update(_no_point(diverged, alphas))
+        rows.append(row)
+    order = {e: i for i, e in enumerate(FIGURE2_ENVS)}
+    out = pd.DataFrame(rows, columns=cols).astype({"reached_goal": "Int64"})  # empty where there is no point
+    out = out.sort_values(["env_id", "hashing", "m"], key=lambda c: c.map(order) if c.name == "env_id" else c)
+    return out.reset_index(drop=True)
+
+
+def _under_reading(t: pd.DataFrame, at_cap: bool, out_of_range: bool) -> tuple[pd.DataFrame, str, str]:
+    """The trials as the asked reading of "diverge" scores them, the rule's words (``selected_by``) and
+    the reading's name (``reading``): the paper's, ``AT_CAP_RULE`` or ``RANGE_RULE``."""
     if at_cap and out_of_range:
         raise ValueError("at_cap and out_of_range are two readings; ask for one at a time")
     if at_cap:
@@ -190,47 +217,48 @@ def figure2_performance(
         t = mark_out_of_range(t)
     rule = AT_CAP_RULE if at_cap else RANGE_RULE if out_of_range else STEPS_RULE
     reading = "diverged_at_cap" if at_cap else "out_of_range" if out_of_range else "paper"
-    random_steps = dict(random_steps or {})
-    rows = []
-    for (env_id, hashing, m), g in t.groupby(["env_id", "hashing", "m"], sort=True):
-        cap = int(g["max_episode_steps"].iloc[0])
-        if env_id not in random_steps:
-            random_steps[env_id] = random_agent_steps(env_id, cap, g["env_kwargs"].iloc[0])
-        candidates, diverged = [], []
-        for alpha, a in g.groupby("alpha", sort=True):
-            if (a["outcome"] == "diverged").any():
-                diverged.append(alpha)
-                if not at_cap:
-                    continue
-            mean, half, n = mean_ci(a["eval_length_mean"].tolist())
-            if n:
-                candidates.append((mean, alpha, half, n))
-        alphas = sorted(g["alpha"].unique())
-        row = dict(
-            env_id=env_id, hashing=hashing, m=int(m), alphas=alpha_list(alphas), selected_by=rule, reading=reading
-        )
-        row.update(diverged_alphas=alpha_list(diverged), max_episode_steps=cap, random_agent_steps=random_steps[env_id])
-        if candidates:
-            mean, alpha, half, n = min(candidates)
-            steps = _selected(t, env_id, hashing, m, alpha)
-            _, low, high, _ = bootstrap_ci(steps, bounds=possible_range(env_id, "eval_length_mean", cap))
-            row.update(alpha=alpha, steps_mean=mean, ci_low=low, ci_high=high, ci95=half, n=n, note="")
-            row.update(reached_goal=int((steps < cap).sum()))
-            edge = "lowest" if alpha == alphas[0] else "highest" if alpha == alphas[-1] else ""
-            row.update(alpha_edge=edge if len(alphas) > 1 else "")
-        else:
-            why = (
-                "every alpha diverged in some trial"
-                if len(diverged) == len(alphas)
-                else "no evaluation (eval_length_mean) for any alpha that never diverged"
-            )
-            row.update(alpha=math.nan, steps_mean=math.nan, ci_low=math.nan, ci_high=math.nan, ci95=math.nan)
-            row.update(n=0, alpha_edge="", note=why)
-        rows.append(row)
-    order = {e: i for i, e in enumerate(FIGURE2_ENVS)}
-    out = pd.DataFrame(rows, columns=cols).astype({"reached_goal": "Int64"})  # empty where there is no point
-    out = out.sort_values(["env_id", "hashing", "m"], key=lambda c: c.map(order) if c.name == "env_id" else c)
-    return out.reset_index(drop=True)
+    return t, rule, reading
+
+
+def _alpha_candidates(g: pd.DataFrame, at_cap: bool) -> tuple[list[tuple], list[float]]:
+    """One (env_id, hashing, m)'s admissible alphas as ``(mean, alpha, half, n)`` (``mean_ci`` of
+    ``eval_length_mean``, those with an evaluation), and the alphas with a diverged trial, which
+    only ``at_cap`` admits."""
+    candidates, diverged = [], []
+    for alpha, a in g.groupby("alpha", sort=True):
+        if (a["outcome"] == "diverged").any():
+            diverged.append(alpha)
+            if not at_cap:
+                continue
+        mean, half, n = mean_ci(a["eval_length_mean"].tolist())
+        if n:
+            candidates.append((mean, alpha, half, n))
+    return candidates, diverged
+
+
+def _point(t: pd.DataFrame, env_id: str, hashing: str, m: int, best: tuple, alphas: list, cap: int) -> dict:
+    """The point of the selected alpha (``best``, the lowest mean of ``_alpha_candidates``): its steps
+    to goal with both intervals, how many trials reached the goal, and whether it is an end of the grid."""
+    mean, alpha, half, n = best
+    steps = _selected(t, env_id, hashing, m, alpha)
+    _, low, high, _ = bootstrap_ci(steps, bounds=possible_range(env_id, "eval_length_mean", cap))
+    row = dict(alpha=alpha, steps_mean=mean, ci_low=low, ci_high=high, ci95=half, n=n, note="")
+    row.update(reached_goal=int((steps < cap).sum()))
+    edge = "lowest" if alpha == alphas[0] else "highest" if alpha == alphas[-1] else ""
+    row.update(alpha_edge=edge if len(alphas) > 1 else "")
+    return row
+
+
+def _no_point(diverged: list[float], alphas: list) -> dict:
+    """The fields of a row without a point (no admissible alpha), and in ``note`` why."""
+    why = (
+        "every alpha diverged in some trial"
+        if len(diverged) == len(alphas)
+        else "no evaluation (eval_length_mean) for any alpha that never diverged"
+    )
+    row = dict(alpha=math.nan, steps_mean=math.nan, ci_low=math.nan, ci_high=math.nan, ci95=math.nan)
+    row.update(n=0, alpha_edge="", note=why)
+    return row
 
 
 def figure2_comparison(trials: pd.DataFrame, performance: pd.DataFrame, level: float = 0.95) -> pd.DataFrame:
