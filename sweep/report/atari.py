@@ -177,10 +177,7 @@ def welch_counts(trials: pd.DataFrame, level: float = 0.99) -> tuple[pd.DataFram
         ``testable``, ``verdict`` (one of the three count names), ``method_alpha``, ``baseline_alpha``.
     """
     atari = trials[trials["env_id"].map(is_atari)]
-    several = atari.groupby(["env_id", "hashing", "m"])["alpha"].nunique()
-    if (several > 1).any():
-        env_id, hashing, m = several[several > 1].index[0]
-        raise ValueError(f"{env_id}, {hashing}, m={m} has several alphas; Welch tests compare one per (hashing, m)")
+    _check_one_alpha(atari)
     games = sorted({game_name(e) for e in atari["env_id"]})
     atari = atari.assign(game=atari["env_id"].map(game_name))
     present = set(atari["hashing"])
@@ -192,34 +189,51 @@ def welch_counts(trials: pd.DataFrame, level: float = 0.99) -> tuple[pd.DataFram
         for m in sorted(t["m"].unique()):
             for game in games:
                 cell = t[(t["m"] == m) & (t["game"] == game)]
-                side = {h: cell[cell["hashing"] == h]["final_score"].dropna().to_numpy() for h in (method, baseline)}
-                alphas = {h: cell[cell["hashing"] == h]["alpha"].max() for h in (method, baseline)}
-                stat, p = welch(side[method], side[baseline])
-                if math.isnan(p) or p >= 1 - level:
-                    verdict = "no_difference"
-                else:
-                    verdict = "better" if side[method].mean() > side[baseline].mean() else "worse"
-                rows.append(
-                    dict(
-                        method=method,
-                        baseline=baseline,
-                        m=int(m),
-                        game=game,
-                        method_mean=float(side[method].mean()) if side[method].size else math.nan,
-                        baseline_mean=float(side[baseline].mean()) if side[baseline].size else math.nan,
-                        method_n=int(side[method].size),
-                        baseline_n=int(side[baseline].size),
-                        t=stat,
-                        p_value=p,
-                        testable=not math.isnan(p),
-                        verdict=verdict,
-                        method_alpha=alphas[method],
-                        baseline_alpha=alphas[baseline],
-                    )
-                )
+                rows.append(_welch_game(cell, method, baseline, m, game, level))
     cols = ["method", "baseline", "m", "game", "method_mean", "baseline_mean", "method_n", "baseline_n"]
     cols += ["t", "p_value", "testable", "verdict", "method_alpha", "baseline_alpha"]
     per_game = pd.DataFrame(rows, columns=cols)
+    return _count_verdicts(per_game), per_game
+
+
+def _check_one_alpha(atari: pd.DataFrame) -> None:
+    """A ``ValueError`` naming the first (env_id, hashing, m) that ran several alphas."""
+    several = atari.groupby(["env_id", "hashing", "m"])["alpha"].nunique()
+    if (several > 1).any():
+        env_id, hashing, m = several[several > 1].index[0]
+        raise ValueError(f"{env_id}, {hashing}, m={m} has several alphas; Welch tests compare one per (hashing, m)")
+
+
+def _welch_game(cell: pd.DataFrame, method: str, baseline: str, m: int, game: str, level: float) -> dict:
+    """One game's ``welch_counts`` row at one m: the Welch test of the method's ``final_score`` against
+    the baseline's, and its verdict (``no_difference`` also when the test is not possible)."""
+    side = {h: cell[cell["hashing"] == h]["final_score"].dropna().to_numpy() for h in (method, baseline)}
+    alphas = {h: cell[cell["hashing"] == h]["alpha"].max() for h in (method, baseline)}
+    stat, p = welch(side[method], side[baseline])
+    if math.isnan(p) or p >= 1 - level:
+        verdict = "no_difference"
+    else:
+        verdict = "better" if side[method].mean() > side[baseline].mean() else "worse"
+    return dict(
+        method=method,
+        baseline=baseline,
+        m=int(m),
+        game=game,
+        method_mean=float(side[method].mean()) if side[method].size else math.nan,
+        baseline_mean=float(side[baseline].mean()) if side[baseline].size else math.nan,
+        method_n=int(side[method].size),
+        baseline_n=int(side[baseline].size),
+        t=stat,
+        p_value=p,
+        testable=not math.isnan(p),
+        verdict=verdict,
+        method_alpha=alphas[method],
+        baseline_alpha=alphas[baseline],
+    )
+
+
+def _count_verdicts(per_game: pd.DataFrame) -> pd.DataFrame:
+    """Per (method, baseline, m): how many games each verdict of ``per_game`` has, 0 for none."""
     counts = []
     for (method, baseline, m), g in per_game.groupby(["method", "baseline", "m"], sort=False):
         c = g["verdict"].value_counts()
@@ -231,7 +245,7 @@ def welch_counts(trials: pd.DataFrame, level: float = 0.99) -> tuple[pd.DataFram
                 **{k: int(c.get(k, 0)) for k in ("better", "worse", "no_difference")},
             )
         )
-    return pd.DataFrame(counts, columns=["method", "baseline", "m", "better", "worse", "no_difference"]), per_game
+    return pd.DataFrame(counts, columns=["method", "baseline", "m", "better", "worse", "no_difference"])
 
 
 _M_STYLES = ("-", "--", ":", "-.")  # one line style per table size; the colour is the method's
