@@ -14,6 +14,9 @@ export RAY_raylet_start_wait_time_s=180
 export RAY_agent_register_timeout_ms=180000
 export NUMBA_CACHE_DIR=/work/stores/numba-cache/$sha
 log=/work/stores/queue.log
+# nice alone does not yield to the other work: under the kernel's autogroup scheduling a session (this one runs
+# under setsid) competes as a whole with every other session, whatever its processes' nice values.
+echo 19 > /proc/self/autogroup 2>/dev/null || true
 job=()
 run_job() {
   [ ${#job[@]} -eq 0 ] && return 0
