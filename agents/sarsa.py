@@ -562,9 +562,9 @@ def end_episode(agent, reward):
 
 
 @nb.njit(cache=True, inline="always")
-def begin_episode(agent, tables, ids, k, idx, sgn, q, rng):
-    """Start an episode at state features ``ids[:k]``: clear traces, pick a_0; returns a_0."""
-    clear_traces(agent)  # a cut (not terminal) episode leaves traces behind
+def _observe(agent, tables, ids, k, idx, sgn, q, rng):
+    """A state met: hash its features for every action, Q(s, .) and the epsilon-greedy action, and, while
+    learning, widen the range of Q met; returns (a, n), n being the entries of phi~(s, a)."""
     settings = agent.settings
     hash_features(settings, tables, ids, k, idx, sgn)
     n = block(settings, k)
@@ -572,6 +572,14 @@ def begin_episode(agent, tables, ids, k, idx, sgn, q, rng):
     status = agent.status[0]
     if status.learning:
         _track_range(status, q, settings.n_actions)
+    return a, n
+
+
+@nb.njit(cache=True, inline="always")
+def begin_episode(agent, tables, ids, k, idx, sgn, q, rng):
+    """Start an episode at state features ``ids[:k]``: clear traces, pick a_0; returns a_0."""
+    clear_traces(agent)  # a cut (not terminal) episode leaves traces behind
+    a, n = _observe(agent, tables, ids, k, idx, sgn, q, rng)
     set_current(agent, idx, sgn, a * n, n, k, a, q[a])
     return a
 
@@ -579,15 +587,10 @@ def begin_episode(agent, tables, ids, k, idx, sgn, q, rng):
 @nb.njit(cache=True, inline="always")
 def step(agent, tables, reward, ids, k, idx, sgn, q, rng):
     """Observe r_t and the non-terminal s_{t+1} (features ``ids[:k]``): choose a_{t+1}, learn; returns it."""
-    settings = agent.settings
-    hash_features(settings, tables, ids, k, idx, sgn)
-    n = block(settings, k)
-    a = choose(agent, idx, sgn, n, rng, q)
-    status = agent.status[0]
-    if status.learning:
-        _track_range(status, q, settings.n_actions)
+    a, n = _observe(agent, tables, ids, k, idx, sgn, q, rng)
     q[a] = learn(agent, reward, idx, sgn, a * n, n, k, a, q[a])
-    if settings.replacing and settings.decay > 0.0 and status.learning:
+    settings = agent.settings
+    if settings.replacing and settings.decay > 0.0 and agent.status[0].learning:
         # after the update along phi~(s_t, a_t): s_{t+1} is current now, and its other actions' traces go
         clear_other_actions(agent, idx, n, a)
     return a
