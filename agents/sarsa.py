@@ -80,7 +80,6 @@ __all__ = [
     "DIVERGENCE_LIMIT",
     "ORIGIN_SPAN",
     "TABULATE_LIMIT",
-    "LAYOUT_CODES",
     "make_agent_state",
     "tabulate",
     "weights",
@@ -103,7 +102,6 @@ DIVERGENCE_LIMIT = 1e9
 ORIGIN_SPAN = float(1 << 12)
 """The origin of the deferred update moves once c^-(t - origin) exceeds this (2^12: every 79 steps at c = 0.9).
 The cancellation error in ``P_i G - R_i`` scales with it (about 2^12 * 2^-53 of the weights per move)."""
-LAYOUT_CODES = {"per_action": 0, "shared": 1}
 
 
 class AgentSettings(NamedTuple):
@@ -616,8 +614,8 @@ def make_agent_state(
     ``action_bias`` is the ablation of one unhashed, unsigned weight per action, always active: the
     table then has ``n_actions`` more weights, after the hashed ones, and phi~(s, a) one more entry.
     """
-    shared = LAYOUT_CODES[layout] == 1
-    size = table_size(hasher.m, n_actions, layout, action_bias)
+    size = table_size(hasher.m, n_actions, layout, action_bias)  # refuses a layout not in agents.table.LAYOUTS
+    shared = layout == "shared"
     max_active += 1 if action_bias else 0
     status = np.zeros(1, dtype=STATUS)
     status[0]["scale"] = status[0]["unscale"] = 1.0
