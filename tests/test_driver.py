@@ -802,10 +802,13 @@ def test_ray_addresses_are_auto_local_host_port_or_ray_client_urls():
 # ------------------------------------------------------------- issue 23: the second adversarial round
 
 
-def test_an_interrupt_counts_what_the_store_holds(ray_local, tracking_uri):
+def test_an_interrupt_counts_what_the_store_holds(ray_local, tracking_uri, monkeypatch):
     """Ctrl-C while a unit of several trials runs: its first trials are FINISHED in the store, but their
     unit never returns.  The summary said 3 FINISHED where the store held 4; it counts the store."""
-    spec = parse_spec(SMALL.format(name="count", trials=3))  # 12 short trials: units of several
+    spec = parse_spec(SMALL.format(name="count", trials=3))  # 12 short trials
+    # Units of several trials whatever the machine's speed: on a loaded machine the first trial took
+    # over UNIT_SECONDS, every unit stayed at one trial, and the interrupt never came.
+    monkeypatch.setattr("sweep.driver.UNIT_SECONDS", 1e6)
 
     def interrupt(driver):
         if any(s.unit_ref is not None and len(s.unit) >= 2 and s.status.get("done") for s in driver.slots):
