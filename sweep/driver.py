@@ -93,6 +93,7 @@ UNIT_SECONDS = 2.0
 """Target duration of one work unit: long against Ray's per-call cost, short against the tail."""
 
 _POLL_SECONDS = 0.5
+_STOP_WAIT_SECONDS = 60.0  # how long a stop waits for killed workers to be gone
 _STARTUP_FAILURES = 3  # per slot, before the driver gives up on starting workers
 
 
@@ -630,11 +631,20 @@ class Driver:
         pending = [s.unit_ref for s in self.slots if s.unit_ref is not None]
         for s in list(self.slots):
             self._drop(s)
-        if pending:
-            try:
-                ray.wait(pending, num_returns=len(pending), timeout=10)
-            except Exception:
-                pass
+        if not pending:
+            return
+        # A unit's ref resolves once Ray has seen its actor die.  Until then the actor may still open a
+        # trial run, which the caller's sweep for RUNNING runs would miss: on a loaded machine (load ~70)
+        # 10 s was too short and a run was left RUNNING.  The next run's start-up marks any such run.
+        try:
+            _, late = ray.wait(pending, num_returns=len(pending), timeout=_STOP_WAIT_SECONDS)
+        except Exception:
+            return
+        if late:
+            self._print(
+                f"note: {len(late)} trial workers did not confirm their stop within {_STOP_WAIT_SECONDS:.0f} s; "
+                "a run they open now is marked FAILED by the next run"
+            )
 
     def _interrupt(self) -> None:
         """Ctrl-C or SIGTERM: stop the actors, then mark what they left RUNNING as KILLED (resumable)."""

@@ -7,7 +7,7 @@ import numba as nb
 import numpy as np
 
 from agents.borrow import borrow, borrow_all
-from agents.sarsa import SarsaAgent, step
+from agents.sarsa import SarsaAgent, choose, end_episode
 from features.hashing import Hasher
 
 
@@ -29,20 +29,24 @@ def test_a_borrowed_view_reads_and_writes_its_owner_and_leaks_nothing():
     assert (sys.getrefcount(a), sys.getrefcount(a.base)) == counts
 
 
-# The learner's step, inlined into a loop as trials.loops inlines it: numba's pruning leaves reference
-# counting in the loop on an owned state, and none on a borrowed one.
+# Two of the learner's kernels, inlined into a loop as trials.loops inlines the learner: numba's pruning
+# leaves reference counting in the loop on an owned state, and none on a borrowed one.  choose reads
+# the weights and the traces; end_episode writes them, the live list and the status.  (The whole
+# ``step`` shows the same, 103 and 0 calls here, but costs about 30 s of compile per loop: these cost 4.)
 @nb.njit
-def _loop_borrowed(n, agent, tables, ids, idx, sgn, q, rng):
-    agent, tables = borrow_all(agent), borrow_all(tables)
-    ids, idx, sgn, q, rng = borrow(ids), borrow(idx), borrow(sgn), borrow(q), borrow(rng)
+def _loop_borrowed(n, agent, k, idx, sgn, q, rng):
+    agent = borrow_all(agent)
+    idx, sgn, q, rng = borrow(idx), borrow(sgn), borrow(q), borrow(rng)
     for _ in range(n):
-        step(agent, tables, -1.0, ids, ids.shape[0], idx, sgn, q, rng)
+        choose(agent, idx, sgn, k, rng, q)
+        end_episode(agent, -1.0)
 
 
 @nb.njit
-def _loop_owned(n, agent, tables, ids, idx, sgn, q, rng):
+def _loop_owned(n, agent, k, idx, sgn, q, rng):
     for _ in range(n):
-        step(agent, tables, -1.0, ids, ids.shape[0], idx, sgn, q, rng)
+        choose(agent, idx, sgn, k, rng, q)
+        end_episode(agent, -1.0)
 
 
 def _refcount_calls(fn, *args) -> int:
@@ -56,7 +60,7 @@ def test_a_loop_over_a_borrowed_state_compiles_without_reference_counting():
     def args(agent):
         ids = np.array([1, 5], np.int64)
         agent.begin_episode(ids)
-        return 100, agent.state, agent.tables, ids, agent.idx, agent.sgn, agent.q, agent.rng
+        return 100, agent.state, ids.shape[0], agent.idx, agent.sgn, agent.q, agent.rng  # k: features hashed
 
     owned, borrowed = (
         SarsaAgent(

@@ -811,7 +811,10 @@ def test_an_interrupt_counts_what_the_store_holds(ray_local, tracking_uri, monke
     monkeypatch.setattr("sweep.driver.UNIT_SECONDS", 1e6)
 
     def interrupt(driver):
-        if any(s.unit_ref is not None and len(s.unit) >= 2 and s.status.get("done") for s in driver.slots):
+        # The store, not the worker's status reply, says a trial of the unit is FINISHED: under load
+        # (~70) the status reply came later than the unit's last trial, and the interrupt never came.
+        units = [{t.key for t, _, _ in s.unit} for s in driver.slots if s.unit_ref is not None and len(s.unit) >= 2]
+        if units and set(_finished_per_key(tracking_uri, "count")) & set.union(*units):
             os.kill(os.getpid(), signal.SIGINT)
 
     out = io.StringIO()

@@ -3,7 +3,7 @@
 A sweep runs on it with ``sweep run --address``, and one worker node is lost mid-sweep: its raylet
 and every worker process on it SIGKILLed at once, as when a machine loses power.
 
-Opt-in (``python -m pytest -m multinode``).  Each ``ray start`` runs in a session of its own, so a
+Opt-in (``python -m pytest -n 0 -m multinode``).  Each ``ray start`` runs in a session of its own, so a
 node's processes are exactly that session's: the node is killed, and every process is stopped at
 the end, by those PIDs, never by name.
 """

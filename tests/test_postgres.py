@@ -2,7 +2,7 @@
 MLflow's basic-auth app and served artifacts (127.0.0.1, a free port), and real ``sweep run`` /
 ``sweep report`` processes that authenticate from their environment.
 
-Opt-in (``python -m pytest -m postgres``): it needs PostgreSQL's binaries and ``pip install -e
+Opt-in (``python -m pytest -n 0 -m postgres``): it needs PostgreSQL's binaries and ``pip install -e
 '.[postgres]'``, and starting the server takes minutes on a loaded 2-core machine.  Every process is
 stopped by the PID (or session) this module started.
 """
