@@ -100,9 +100,10 @@ def add_parser(subparsers) -> None:
         action="append",
         default=[],
         metavar="KEY=V[,V...]",
-        help="run only the cells whose KEY (a name in the trial keys: env_id, hashing, m, alpha, ...) has one "
-        "of these values; repeat for more keys (all must match). The trials keep the sweep's name, keys and "
-        "seeds, so the rest of the grid can run later; e.g. --only m=100,153,235",
+        help="run only the trials whose KEY (a name in the trial keys: env_id, hashing, m, alpha, ..., and trial, "
+        "the trial index) has one of these values; repeat for more keys (all must match). The trials keep the "
+        "sweep's name, keys and seeds, so the rest of the grid can run later; e.g. --only m=100,153,235 or "
+        "--only trial=0,1",
     )
     p.add_argument("--dry-run", action="store_true", help="validate the file and list its trials; start nothing")
     p.set_defaults(func=main)

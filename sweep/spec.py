@@ -180,16 +180,27 @@ def _same_value(asked: str, stored: str) -> bool:
         return asked == stored
 
 
+# The trial index's name in the trial keys ("...,trial=3"): ``--only trial=0,1`` runs the first trials of
+# every cell, so a sweep trimmed to fewer trials is still the whole sweep's first part, and the rest of
+# its trials can run later under the same name.
+TRIAL_INDEX_KEY = "trial"
+
+
+def _trial_values(t: Trial) -> dict[str, str]:
+    return {**cell_values(t.cell), TRIAL_INDEX_KEY: str(t.index)}
+
+
 def select_trials(spec: SweepSpec, only: Sequence[str]) -> tuple[Trial, ...]:
     """The trials whose cell matches every ``KEY=V1,V2,...`` of ``only`` (one of the values at each key).
 
     This runs part of a grid under the sweep's own name, keys and seeds (``sweep run --only``): the
-    part's results are the whole sweep's, and the rest can run later.  A key that no cell names, or
-    a value that no cell has, is refused (``SpecError`` at ``--only``) before anything starts.
+    part's results are the whole sweep's, and the rest can run later.  ``trial`` selects trial indices
+    (``trial=0,1``: the first two trials of every cell).  A key that no cell names, or a value that no
+    cell has, is refused (``SpecError`` at ``--only``) before anything starts.
     """
     if not only:
         return spec.trials
-    names = list(cell_values(spec.trials[0].cell)) if spec.trials else []
+    names = list(_trial_values(spec.trials[0])) if spec.trials else []
     wanted: dict[str, list[str]] = {}
     for item in only:
         key, eq, values = item.partition("=")
@@ -198,11 +209,11 @@ def select_trials(spec: SweepSpec, only: Sequence[str]) -> tuple[Trial, ...]:
             raise SpecError("--only", f"expected KEY=VALUE[,VALUE...], e.g. m=100,153; got {item!r}")
         key = _KEY_NAME.get(key, key)
         if key not in names:
-            raise SpecError("--only", f"unknown key {key!r} (the cells of this file are named by {', '.join(names)})")
+            raise SpecError("--only", f"unknown key {key!r} (the trials of this file are named by {', '.join(names)})")
         wanted.setdefault(key, []).extend(v.strip() for v in values.split(","))
     have: dict[str, list[str]] = {k: [] for k in names}
-    for cell in spec.cells:
-        for k, v in cell_values(cell).items():
+    for t in spec.trials:
+        for k, v in _trial_values(t).items():
             if v not in have[k]:
                 have[k].append(v)
     for key, values in wanted.items():
@@ -212,7 +223,7 @@ def select_trials(spec: SweepSpec, only: Sequence[str]) -> tuple[Trial, ...]:
     picked = tuple(
         t
         for t in spec.trials
-        if all(any(_same_value(v, cell_values(t.cell)[k]) for v in vs) for k, vs in wanted.items())
+        if all(any(_same_value(v, _trial_values(t)[k]) for v in vs) for k, vs in wanted.items())
     )
     if not picked:
         raise SpecError("--only", f"no cell of this file matches all of {' '.join(only)}")

@@ -7,8 +7,16 @@
 # Budget: a modest 1,000,000 emulator frames per trial (200,000 agent steps: 55 to several hundred episodes
 # depending on the game, not the paper's 10,000), 3 trials, so that divergence shows and the scores rank
 # the alphas.
-# 5 games x 2 methods x 3 m x 7 alpha x 3 trials = 630 trials of about 3 minutes of one core each
-# (~1,200 agent steps/s): about 30 core-hours, 15 hours on 2 cores, half an hour on 64.
+# 5 games x 2 methods x 3 m x 7 alpha x 3 trials = 630 trials.  Measured on 2026-12-23 (one 50,000-frame
+# trial per game, m = 5,000, a sweep running at the lowest priority beside it): 724 (Freeway) to 1,351
+# (Asterix) agent steps per CPU second, mean 1,045, so about 195 s of one core per trial: 34 core-hours,
+# 17 hours on 2 cores, 33 minutes on 64.
+#
+# On 2 cores, its first part (issue 21: about 10 hours): the paper's four alphas and the grid's top, and
+# the first 2 of the 3 trials, 300 trials, about 16 core-hours.  The rest (alpha 0.02 and 0.1, trial 2)
+# can run later under the same name, keys and seeds:
+#
+#   sweep run sweeps/atari_alpha_sweep.yaml --only alpha=0.01,0.05,0.2,0.5,1.0 --only trial=0,1
 #
 #   sweep run sweeps/atari_alpha_sweep.yaml
 #   sweep report sweeps/atari_alpha_sweep.yaml --out reports/atari_alpha_sweep

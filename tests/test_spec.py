@@ -260,8 +260,11 @@ def test_only_selects_part_of_the_grid_with_the_sweeps_own_keys_and_seeds():
     both = select_trials(spec, ["m=50,200", "hashing=tug_of_war"])
     assert len(both) == 2 * 2 * 2 and {t.config.hashing for t in both} == {"tug_of_war"}
     assert select_trials(spec, ["env.id=MountainCar-v0"]) == spec.trials  # the YAML name works too
+    first = select_trials(spec, ["trial=0", "m=200"])  # the first trial of each cell: a trimmed sweep's part
+    assert [t.index for t in first] == [0] * 4 and all(whole[t.key] == t and t.key.endswith(",trial=0") for t in first)
     refused = {
-        "x=1": "unknown key 'x' (the cells of this file are named by env_id, hashing, m, alpha)",
+        "x=1": "unknown key 'x' (the trials of this file are named by env_id, hashing, m, alpha, trial)",
+        "trial=2": "trial=2 matches no cell of this file (trial: 0, 1)",
         "m=51": "m=51 matches no cell of this file (m: 50, 200)",
         "m": "expected KEY=VALUE[,VALUE...]",
         "m=": "expected KEY=VALUE[,VALUE...]",
