@@ -54,6 +54,16 @@ def add_parser(subparsers) -> None:
             "default, and the figures' titles say how many)"
         ),
     )
+    p.add_argument(
+        "--random-episodes",
+        type=int,
+        default=None,
+        metavar="N",
+        help=(
+            "Atari: episodes of uniformly random play per game, the level that DIR/learning_curves.png draws and "
+            "DIR/learning_vs_random.csv tests the last 100 training episodes against (default: 30; 0 for none)"
+        ),
+    )
     p.set_defaults(func=main)
 
 
@@ -77,6 +87,9 @@ def main(args: argparse.Namespace) -> int:
     from sweep.safe_files import UnsafeOutput, check_out_dir, publish
     from sweep.tracking import TrackingError, slug, sqlite_path
 
+    if args.random_episodes is not None and args.random_episodes < 0:
+        print(f"sweep report: --random-episodes: must be 0 or more; got {args.random_episodes}", file=sys.stderr)
+        return 2
     uri = tracking_uri_or_fail(args.tracking_uri)
     db = sqlite_path(uri)
     if db is not None and not db.exists():
@@ -87,8 +100,14 @@ def main(args: argparse.Namespace) -> int:
         check_out_dir(Path(out))  # a link in the way is refused before any work, and nothing is made yet
         # Drawn in a private directory, then moved into --out without following links (sweep.safe_files).
         with tempfile.TemporaryDirectory(prefix="sweep-report-") as staging:
+            extra = {} if args.random_episodes is None else {"random_episodes": args.random_episodes}
             rep = make_report(
-                name, uri, staging, diverged_at_cap=args.diverged_at_cap, include_incomplete=args.include_incomplete
+                name,
+                uri,
+                staging,
+                diverged_at_cap=args.diverged_at_cap,
+                include_incomplete=args.include_incomplete,
+                **extra,
             )
             rep.files, replaced = publish(Path(staging), Path(out), rep.files)
             rep.notes += replaced

@@ -221,9 +221,7 @@ def select_trials(spec: SweepSpec, only: Sequence[str]) -> tuple[Trial, ...]:
             if not any(_same_value(v, h) for h in have[key]):
                 raise SpecError("--only", f"{key}={v} matches no cell of this file ({key}: {', '.join(have[key])})")
     picked = tuple(
-        t
-        for t in spec.trials
-        if all(any(_same_value(v, _trial_values(t)[k]) for v in vs) for k, vs in wanted.items())
+        t for t in spec.trials if all(any(_same_value(v, _trial_values(t)[k]) for v in vs) for k, vs in wanted.items())
     )
     if not picked:
         raise SpecError("--only", f"no cell of this file matches all of {' '.join(only)}")

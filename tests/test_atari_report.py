@@ -19,6 +19,7 @@ from sweep.report.atari import game_name
 from sweep.report.build import make_report
 from sweep.spec import parse_spec
 from sweep.tracking import TAG_ROLE, Tracking
+from trials.baselines import random_agent_atari
 from trials.config import TrialResult
 
 SWEEP = """\
@@ -114,7 +115,7 @@ def store(make_sweep_store):
 def report(store, tmp_path_factory):
     spec, uri, _ = store
     out = tmp_path_factory.mktemp("atari-report")
-    return make_report(spec.name, uri, out), out
+    return make_report(spec.name, uri, out, random_episodes=0), out
 
 
 def _planted() -> dict[tuple[str, str, int], np.ndarray]:
@@ -217,13 +218,26 @@ def test_score_distribution_is_the_fraction_of_games_at_or_above_x(report):
 
 def test_atari_outputs_are_logged_on_the_parent_run_and_printed(store, tmp_path, capsys):
     spec, uri, parent = store
-    assert main(["report", spec.name, "--tracking-uri", uri, "--out", str(tmp_path / "rep")]) == 0
+    out = tmp_path / "rep"
+    assert main(["report", spec.name, "--tracking-uri", uri, "--out", str(out), "--random-episodes", "2"]) == 0
     printed = capsys.readouterr().out
     assert "Welch test at 99%" in printed and "no_difference" in printed
-    assert (tmp_path / "rep" / "score_distribution.png").stat().st_size > 20_000
-    assert not (tmp_path / "rep" / "performance_vs_m.csv").exists()  # no Figure 2 for Atari runs
+    assert (out / "score_distribution.png").stat().st_size > 20_000
+    assert not (out / "performance_vs_m.csv").exists()  # no Figure 2 for Atari runs
+    # Against random play: the last 100 training episodes of every FINISHED trial, pooled, and the same
+    # 2 episodes of random play that an independent call draws.
+    against = pd.read_csv(out / "learning_vs_random.csv")
+    assert len(against) == 5 * 4
+    for (game, h, m), planted in SCORES.items():
+        row = against[(against["game"] == game) & (against["hashing"] == h) & (against["m"] == m)].iloc[0]
+        kept = [v for v in planted if v is not None]
+        assert row["trials"] == len(kept) and row["episodes"] == 100 * len(kept)
+        assert row["score_mean"] == pytest.approx(np.mean(kept), rel=1e-12)
+    freeway = random_agent_atari("ALE/Freeway-v5", 2)[0]
+    assert (against.loc[against["game"] == "Freeway", "random_mean"] == freeway.mean()).all()
     logged = {f.path for f in Tracking(uri).client.list_artifacts(parent, "report")}
     want = {"normalized_scores.csv", "welch.csv", "score_distribution.png", "summary.csv"}
+    want |= {"learning_curves.csv", "learning_curves.png", "learning_vs_random.csv"}
     assert {f"report/{f}" for f in want} <= logged
     # The child runs are the documented schema: the feature kind is a param, eval metrics are absent.
     runs = Tracking(uri).trial_runs(Tracking(uri).experiment_id(spec.name))
@@ -281,7 +295,7 @@ def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_p
         result = _result(c, ALPHA_SCORES[cell][t.index], (*cell, t.index) == ALPHA_DIVERGED)
         run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
         tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind, every=300)
-    rep = make_report(spec.name, tracking_uri, tmp_path / "out")
+    rep = make_report(spec.name, tracking_uri, tmp_path / "out", random_episodes=0)
 
     # Independently: z over all four configurations of each game, then the mean over games.
     means = {k: np.mean(v) for k, v in ALPHA_SCORES.items()}
@@ -345,7 +359,7 @@ def test_dependent_sign_gets_welch_counts_against_both_methods_and_its_own_colou
         result = _result(c, DEP_SCORES[(game_name(c.env_id), c.hashing)][t.index], False)
         run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
         tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind, every=300)
-    rep = make_report(spec.name, tracking_uri, tmp_path / "out")
+    rep = make_report(spec.name, tracking_uri, tmp_path / "out", random_episodes=0)
 
     welch = pd.read_csv(tmp_path / "out" / "welch.csv")
     pairs = [("tug_of_war", "standard"), ("dependent_sign", "standard"), ("tug_of_war", "dependent_sign")]

@@ -1,4 +1,5 @@
-"""Reference levels for the figures: the uniformly random policy (Figure 2's "random agent")."""
+"""Reference levels for the figures: the uniformly random policy (Figure 2's "random agent", and the
+random play that the Atari learning curves are read against)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from envs import dynamics
 from envs.registry import COMPILED
 from trials.config import derive_seed
 
-__all__ = ["random_agent_lengths"]
+__all__ = ["random_agent_lengths", "random_agent_atari"]
 
 
 @nb.njit(cache=True)
@@ -50,3 +51,29 @@ def random_agent_lengths(
     variant = env.variant({**env.kwargs, "book_or_nips": book_or_nips} if "book_or_nips" in env.kwargs else env.kwargs)
     _random_episodes(env.code, variant, starts, 3, max_episode_steps, agent_rng, lengths)
     return lengths
+
+
+def random_agent_atari(
+    env_id: str, episodes: int, protocol: str = "paper", seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Scores and lengths (agent steps) of ``episodes`` episodes of uniformly random play on an ``ALE/...`` game.
+
+    The agent's protocol (``envs.ale_protocols.PROTOCOLS``: frame skip, sticky actions, the episode cap)
+    and its full 18-action set; each agent step draws an action uniformly.  The emulator and the action
+    stream are seeded from ``seed`` alone, so a report draws the same random play every time.
+    """
+    from envs.ale import make_ale  # ale-py only when an Atari reference is asked for
+
+    ale = make_ale(env_id, protocol, derive_seed(seed, "env"))
+    actions = ale.getLegalActionSet()
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(derive_seed(seed, "random-agent"))))
+    scores = np.zeros(episodes)
+    lengths = np.zeros(episodes, dtype=np.int64)
+    for ep in range(episodes):
+        ale.reset_game()
+        total, t = 0.0, 0
+        while not (ale.game_over(with_truncation=False) or ale.game_truncated()):
+            total += ale.act(actions[rng.integers(len(actions))])
+            t += 1
+        scores[ep], lengths[ep] = total, t
+    return scores, lengths

@@ -12,6 +12,7 @@ import pandas as pd
 from envs.ale_protocols import is_atari
 from sweep.report.atari import (
     atari_alpha_selection,
+    game_name,
     normalized_scores,
     plot_score_distribution,
     score_distribution,
@@ -25,9 +26,16 @@ from sweep.report.classic import (
     plot_divergence,
     plot_performance,
 )
+from sweep.report.learning import (
+    RANDOM_EPISODES,
+    episode_frames,
+    learning_curves,
+    learning_vs_random,
+    plot_learning_curves,
+)
 from sweep.report.sensitivity import alpha_sensitivity, plot_alpha_sensitivity, plot_value_estimates, value_estimates
 from sweep.report.summary import best_alpha, load_runs, plot_final_score, pooled_settings, summarize, trial_values
-from sweep.tracking import Tracking, TrackingError
+from sweep.tracking import TAG_KEY, Tracking, TrackingError
 
 __all__ = ["Report", "make_report"]
 
@@ -54,11 +62,18 @@ class Report:
     alpha_selection: pd.DataFrame = field(default_factory=pd.DataFrame)
     welch: pd.DataFrame = field(default_factory=pd.DataFrame)
     welch_games: pd.DataFrame = field(default_factory=pd.DataFrame)
+    learning: pd.DataFrame = field(default_factory=pd.DataFrame)
+    against_random: pd.DataFrame = field(default_factory=pd.DataFrame)
     notes: list[str] = field(default_factory=list)
 
 
 def make_report(
-    name: str, uri: str, out_dir: str | Path, diverged_at_cap: bool = False, include_incomplete: bool = False
+    name: str,
+    uri: str,
+    out_dir: str | Path,
+    diverged_at_cap: bool = False,
+    include_incomplete: bool = False,
+    random_episodes: int = RANDOM_EPISODES,
 ) -> Report:
     """Write the report of sweep ``name`` to ``out_dir`` and log every file on its parent run (``report/``).
 
@@ -68,7 +83,9 @@ def make_report(
     (Sec. 4.2.2, Figure 3): ``normalized_scores.csv``,
     ``score_distribution.csv``, ``score_distribution.png``, ``welch.csv`` and ``welch_games.csv``,
     plus ``alpha_selection.csv`` when a (hashing, m) was run at several alphas; the cross-game
-    analysis then uses the selected alpha of each (hashing, m).
+    analysis then uses the selected alpha of each (hashing, m).  Atari runs also get, at every alpha
+    (``sweep.report.learning``): ``learning_curves.csv`` / ``.png`` and ``learning_vs_random.csv``, against
+    ``random_episodes`` episodes of random play per game (0: no random play, and no test against it).
 
     ``diverged_at_cap`` adds Figure 2 under ``AT_CAP_RULE`` (every alpha admissible, a diverged
     trial scored at the episode cap), beside the paper's and under other names:
@@ -112,6 +129,7 @@ def make_report(
     atari = trials[trials["env_id"].map(is_atari)]
     if not atari.empty:
         _atari_outputs(rep, runs, env_ids, atari, out)
+        _atari_learning(rep, runs, atari, out, tracking, random_episodes)
     if rep.parent_run_id is not None:
         for f in files:
             tracking.log_artifact(rep.parent_run_id, str(f), "report")
@@ -210,6 +228,42 @@ def _atari_outputs(rep: Report, runs: pd.DataFrame, env_ids: pd.Series, atari: p
     )
     fine = score_distribution(scores, np.linspace(0.0, 1.0, 1001))  # the figure's steps within 0.001 of z
     files.append(plot_score_distribution(fine, scores["game"].nunique(), out / "score_distribution.png", rep.name))
+
+
+def _atari_learning(
+    rep: Report, runs: pd.DataFrame, atari: pd.DataFrame, out: Path, tracking: Tracking, random_episodes: int
+) -> None:
+    """The learning curves and the test against random play, at every alpha, from each trial's curve.csv."""
+    import tempfile
+
+    from trials.baselines import random_agent_atari
+
+    fin = runs[(runs["status"] == "FINISHED") & runs["params.env_id"].astype(str).map(is_atari)]
+    run_of = dict(zip(fin[f"tags.{TAG_KEY}"], fin["run_id"], strict=True))
+    frames_of = pd.to_numeric(fin.get("params.max_frames", pd.Series(dtype=object)), errors="coerce")
+    protocols = set(fin.get("params.protocol", pd.Series(["paper"])).fillna("paper").astype(str))
+    if len(protocols) > 1:
+        rep.notes.append(f"the Atari learning curves pool runs of protocols {', '.join(sorted(protocols))}")
+    protocol = sorted(protocols)[0]
+    parts = []
+    with tempfile.TemporaryDirectory(prefix="curves-") as tmp:
+        for t in atari.itertuples(index=False):
+            local = tracking.client.download_artifacts(run_of[t.key], "curve.csv", tmp)
+            c = pd.read_csv(local)
+            parts.append(c.assign(key=t.key, env_id=t.env_id, game=game_name(t.env_id), hashing=t.hashing, m=t.m,
+                                  alpha=t.alpha))  # fmt: skip
+    curves = episode_frames(pd.concat(parts, ignore_index=True), protocol)
+    max_frames = float(frames_of.max()) if frames_of.notna().any() else float(curves["frames"].max())
+    random_scores = {
+        env_id: random_agent_atari(env_id, random_episodes, protocol)[0] for env_id in sorted(atari["env_id"].unique())
+    } if random_episodes > 0 else {}  # fmt: skip
+    rep.learning = learning_curves(curves, max_frames)
+    files = {"learning_curves.csv": rep.learning}
+    if random_scores:
+        rep.against_random = learning_vs_random(curves, random_scores)
+        files["learning_vs_random.csv"] = rep.against_random
+    rep.files += _write_csvs(out, files)
+    rep.files.append(plot_learning_curves(rep.learning, random_scores, out / "learning_curves.png", rep.name))
 
 
 def _value_readings(rep: Report, trials: pd.DataFrame, out: Path, name: str) -> None:
