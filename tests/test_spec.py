@@ -396,6 +396,8 @@ def test_the_55_game_ids_of_the_presets_are_in_the_ale_registry():
 
 
 def test_atari_presets_follow_the_paper_and_fit_their_budgets():
+    from sweep.spec import select_trials
+
     paper = load_spec(REPO / "sweeps" / "atari_paper.yaml")
     assert paper.feature_kind == "atari" and paper.trials_per_cell == 10
     assert {(t.config.hashing, t.config.m, t.config.alpha) for t in paper.trials} == PAPER_CASES
@@ -416,6 +418,19 @@ def test_atari_presets_follow_the_paper_and_fit_their_budgets():
     alphas = sorted({t.config.alpha for t in alpha.trials})
     assert {a for _, _, a in PAPER_CASES} <= set(alphas) and alphas[0] <= 0.01 and alphas[-1] >= 1.0
     assert {(t.config.hashing, t.config.m) for t in alpha.trials} == {(h, m) for h, m, _ in PAPER_CASES}
+
+    # Its documented first part for 2 cores: the paper's alphas and the top, the first 2 of 3 trials.
+    part = select_trials(alpha, ["alpha=0.01,0.05,0.2,0.5,1.0", "trial=0,1"])
+    assert len(part) == 300 and {t.index for t in part} == {0, 1}
+
+    # The method comparison on the training games: the paper's cases on new seeds, 10 trials of 1M frames.
+    comparison = load_spec(REPO / "sweeps" / "atari_training_comparison.yaml")
+    assert {(t.config.hashing, t.config.m, t.config.alpha) for t in comparison.trials} == PAPER_CASES
+    assert {t.config.env_id for t in comparison.trials} == {t.config.env_id for t in alpha.trials}
+    assert comparison.trials_per_cell == 10 and {t.config.max_frames for t in comparison.trials} == {1_000_000}
+    shared = {t.key for t in comparison.trials} & {t.key for t in alpha.trials}
+    seeds = {t.key: t.config.seed for t in alpha.trials}
+    assert shared and all(seeds[t.key] != t.config.seed for t in comparison.trials if t.key in shared)
 
     quick = load_spec(REPO / "sweeps" / "atari_quick.yaml")
     assert {(t.config.hashing, t.config.m, t.config.alpha) for t in quick.trials} == PAPER_CASES
