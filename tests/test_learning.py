@@ -67,8 +67,19 @@ def test_the_last_episodes_of_each_trial_are_tested_against_random_play_with_wel
         assert table.loc[h, "episodes"] == last.size == 3 * LAST_EPISODES
         assert table.loc[h, "p_value"] == pytest.approx(res.pvalue, rel=1e-9)
         assert table.loc[h, "score_mean"] == pytest.approx(last.mean(), rel=1e-12)
-    # standard's last episodes sit near +20 (the drift), tug-of-war's near +70; random play near 0
+        first = np.concatenate(
+            [
+                g.sort_values("episode")["return"].to_numpy()[:LAST_EPISODES]
+                for _, g in c[c["hashing"] == h].groupby("key")
+            ]
+        )
+        vs_start = stats.ttest_ind(last, first, equal_var=False)
+        assert table.loc[h, "p_value_vs_start"] == pytest.approx(vs_start.pvalue, rel=1e-9)
+        assert table.loc[h, "start_mean"] == pytest.approx(first.mean(), rel=1e-12)
+    # standard's last episodes sit near +20 (the drift), tug-of-war's near +70; random play near 0; each
+    # config's drift of 0.1 a episode puts its last 100 episodes about +10 to +15 above its first 100
     assert table.loc["tug_of_war", "verdict"] == "better than random"
+    assert (table["verdict_vs_start"] == "better than start").all()
     assert table.loc["tug_of_war", "random_episodes"] == 30
     missing = learning_vs_random(c, {})
     assert (missing["verdict"] == "not tested").all()

@@ -2,7 +2,8 @@
 
 Files: ``learning_curves.csv`` / ``.png`` (score against emulator frames, per game and configuration, with
 the random agent's mean score on the same axes) and ``learning_vs_random.csv`` (per game and
-configuration, the last ``LAST_EPISODES`` training episodes of every trial against random play).
+configuration, the last ``LAST_EPISODES`` training episodes of every trial against random play and
+against the agent's own first episodes).
 
 The curves are read from each FINISHED trial's ``curve.csv`` (every training episode's return and length
 in agent steps); an episode's frames are its agent steps times the protocol's frame skip.
@@ -74,20 +75,22 @@ def learning_vs_random(curves: pd.DataFrame, random_scores: dict[str, np.ndarray
     returns on the same game (``random_scores[env_id]``).  It treats the episodes as independent draws,
     which the last episodes of a trial whose policy changes slowly are only roughly; the trials' own
     means are in ``trial_means`` for a reader who wants the test over trials.
+
+    Beating random play is not yet learning: the agent's first, untrained policy (zero weights, ties
+    broken by action order) is not uniformly random, and can score above or below it.  So the same test
+    is also made against the agent's own first ``LAST_EPISODES`` episodes (``start_mean``,
+    ``verdict_vs_start``); in a trial of fewer than twice that many episodes the two sets overlap.
     """
     rows = []
-    last = curves.sort_values(["key", "episode"]).groupby("key").tail(LAST_EPISODES)
+    ordered = curves.sort_values(["key", "episode"]).groupby("key")
+    last, first = ordered.tail(LAST_EPISODES), ordered.head(LAST_EPISODES)
     for cfg, g in last.groupby(_CONFIG, sort=True):
         row = dict(zip(_CONFIG, cfg, strict=True))
         rand = np.asarray(random_scores.get(row["env_id"], np.zeros(0)), dtype=float)
         agent = g["return"].to_numpy(dtype=float)
+        start = first[first["key"].isin(set(g["key"]))]["return"].to_numpy(dtype=float)
         t, p = welch(agent, rand)
-        if not np.isfinite(p):
-            verdict = "not tested"
-        elif p < 1.0 - level:
-            verdict = "better than random" if t > 0 else "worse than random"
-        else:
-            verdict = "indistinguishable"
+        t_start, p_start = welch(agent, start)
         means = g.groupby("key")["return"].mean()
         row |= {
             "trials": int(means.size),
@@ -96,11 +99,22 @@ def learning_vs_random(curves: pd.DataFrame, random_scores: dict[str, np.ndarray
             "trial_means": " ".join(f"{v:.6g}" for v in means.to_numpy()),
             "random_mean": float(rand.mean()) if rand.size else float("nan"),
             "random_episodes": int(rand.size),
-            "verdict": verdict,
+            "verdict": _verdict(t, p, level, "random"),
             "p_value": p,
+            "start_mean": float(start.mean()),
+            "verdict_vs_start": _verdict(t_start, p_start, level, "start"),
+            "p_value_vs_start": p_start,
         }
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _verdict(t: float, p: float, level: float, than: str) -> str:
+    if not np.isfinite(p):
+        return "not tested"
+    if p < 1.0 - level:
+        return f"better than {than}" if t > 0 else f"worse than {than}"
+    return "indistinguishable"
 
 
 def plot_learning_curves(table: pd.DataFrame, random_scores: dict[str, np.ndarray], path: Path, name: str) -> Path:
