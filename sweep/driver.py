@@ -65,7 +65,7 @@ from sweep.claims import (
 )
 from sweep.console import Console, Live, progress_line, summary_text
 from sweep.probes import SERVER_WAIT_SECONDS, check_ray_address, embedded_ray_options, wait_for_tracking_server
-from sweep.processes import STOP_SIGNALS, driver_alive_here, is_interrupt, process_identity
+from sweep.processes import STOP_SIGNALS, driver_alive_here, gone_here, is_interrupt, process_identity
 from sweep.spec import SweepSpec, Trial, select_trials
 from sweep.tracking import (
     CLAIM_LOST,
@@ -628,7 +628,7 @@ class Driver:
             pass
 
     def _stop_workers(self) -> None:
-        pending = [s.unit_ref for s in self.slots if s.unit_ref is not None]
+        pending = {s.unit_ref: s.info for s in self.slots if s.unit_ref is not None}
         for s in list(self.slots):
             self._drop(s)
         if not pending:
@@ -636,8 +636,15 @@ class Driver:
         # A unit's ref resolves once Ray has seen its actor die.  Until then the actor may still open a
         # trial run, which the caller's sweep for RUNNING runs would miss: on a loaded machine (load ~70)
         # 10 s was too short and a run was left RUNNING.  The next run's start-up marks any such run.
+        # A worker whose process is gone from this host opens nothing more, so it is not waited for: on
+        # a SIGTERM to the whole process group (Slurm, kill -- -PGID) Ray itself is going down and took
+        # about 10 s to report actors that had died with it.
+        late = list(pending)
+        deadline = time.monotonic() + _STOP_WAIT_SECONDS
         try:
-            _, late = ray.wait(pending, num_returns=len(pending), timeout=_STOP_WAIT_SECONDS)
+            while late and time.monotonic() < deadline:
+                _, late = ray.wait(late, num_returns=len(late), timeout=0.25)
+                late = [r for r in late if not (pending[r] and gone_here(pending[r]["host"], pending[r]["pid"]))]
         except Exception:
             return
         if late:

@@ -14,7 +14,14 @@ import threading
 from pathlib import Path
 from typing import Any
 
-__all__ = ["STOP_SIGNALS", "install_sigterm_handler", "is_interrupt", "process_identity", "driver_alive_here"]
+__all__ = [
+    "STOP_SIGNALS",
+    "install_sigterm_handler",
+    "is_interrupt",
+    "process_identity",
+    "driver_alive_here",
+    "gone_here",
+]
 
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 """Signals that stop a sweep as Ctrl-C does: SIGTERM (``ray job stop``, a scheduler) and SIGHUP (the
@@ -65,3 +72,17 @@ def driver_alive_here(who: str, identity: str) -> bool | None:
         pass  # another user's process: alive
     now = process_identity(int(pid))
     return not (identity and now and now != identity)  # the pid now names another process
+
+
+def gone_here(host: str, pid: int) -> bool:
+    """Whether process ``pid`` of ``host`` is known to have ended: ``host`` is this host and the pid names
+    no process, or a zombie (dead, not yet reaped by its parent).  False for another host's process."""
+    if host != socket.gethostname():
+        return False
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return True
+    except OSError:
+        return False
+    return stat[stat.rindex(")") + 2 :].split()[0] == "Z"

@@ -486,6 +486,22 @@ def test_a_second_driver_is_refused_sigterm_stops_cleanly_and_a_killed_driver_co
     assert left_running <= stale
 
 
+def test_a_worker_is_gone_here_once_its_process_ended_or_is_a_zombie_and_never_on_another_host():
+    """What lets a stop skip waiting for Ray to report a dead worker (``Driver._stop_workers``)."""
+    from sweep.processes import gone_here
+
+    here = socket.gethostname()
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    deadline = time.monotonic() + 30
+    while Path(f"/proc/{child.pid}/stat").read_text().split(") ")[1][0] != "Z" and time.monotonic() < deadline:
+        time.sleep(0.05)  # exited, not yet reaped: a zombie
+    assert gone_here(here, child.pid)
+    child.wait()
+    assert gone_here(here, child.pid)  # reaped: no such process
+    assert not gone_here(here, os.getpid())
+    assert not gone_here(here + "-elsewhere", child.pid)  # another host's pid says nothing here
+
+
 # ------------------------------------------------------------------------- the embedded Ray
 
 
