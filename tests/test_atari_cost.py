@@ -1,0 +1,84 @@
+"""``benchmarks.atari_cost``: the per-game cost of a long Atari sweep, predicted from a short one whose
+trials are planted in a real SQLite MLflow store the way a sweep writes them."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from benchmarks.atari_cost import TAIL, main, predicted_steps
+from trials.config import TrialResult
+
+SHORT = """\
+name: atari-cost-short
+seed: 3
+env: {id: [ALE/Breakout-v5, ALE/Seaquest-v5]}
+features: {kind: atari}
+hashing: tug_of_war
+m: 1000
+alpha: 0.5
+lambda: 0.0
+gamma: 0.999
+epsilon: 0.05
+episodes: 300
+max_frames: 1000000
+trials: 2
+"""
+
+LONG = SHORT.replace("atari-cost-short", "atari-cost-long").replace("max_frames: 1000000\n", "").replace(
+    "episodes: 300", "episodes: 1000"
+).replace("trials: 2", "trials: 10")  # fmt: skip
+
+
+def _lengths(game: str, trial: int) -> np.ndarray:
+    """Episodes that get longer as the agent learns: 150 episodes, the last 100 of known mean length."""
+    base = {"ALE/Breakout-v5": 200, "ALE/Seaquest-v5": 500}[game]
+    return np.concatenate([np.full(50, base // 2), np.full(100, base + 10 * trial)]).astype(np.int64)
+
+
+def test_more_episodes_run_at_the_last_episodes_length_and_a_frame_budget_stops_them():
+    lengths = np.array([10, 10, 30, 30], dtype=float)
+    assert predicted_steps(lengths, 3, None, False) == 50  # fewer episodes than ran: the first ones
+    assert predicted_steps(lengths, 10, None, False) == 80 + 6 * lengths[-TAIL:].mean()
+    assert predicted_steps(lengths, 10, 100.0, False) == 100  # max_frames / frame skip
+    assert predicted_steps(lengths, 10, None, True) == 80  # a diverged trial stops where it stopped
+
+
+def test_the_table_predicts_each_game_from_its_own_trials(make_sweep_store, tmp_path, capsys):
+    uri, tr, spec, exp, parent = make_sweep_store("atari-cost", SHORT)
+    for t in spec.trials:
+        lengths = _lengths(t.config.env_id, t.index)
+        result = TrialResult(
+            config=t.config, outcome="completed", episode_returns=np.ones(lengths.size), episode_lengths=lengths,
+            eval_returns=np.zeros(0), eval_lengths=np.zeros(0, dtype=np.int64), steps=int(lengths.sum()),
+            seconds=lengths.sum() / 1000.0, path="atari", n_features=569_856_000,
+            extra={"frames": 5 * int(lengths.sum())},
+        )  # fmt: skip
+        run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
+        tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind, every=50)
+    long = tmp_path / "long.yaml"
+    long.write_text(LONG)
+    out = tmp_path / "cost.csv"
+    assert main([str(long), "--from", spec.name, "--tracking-uri", uri, "--out", str(out)]) == 0
+    rows = {r["game"]: r for r in csv.DictReader(out.open())}
+    total = 0.0
+    for game in ("ALE/Breakout-v5", "ALE/Seaquest-v5"):
+        each = [_lengths(game, i).sum() + (1000 - 150) * _lengths(game, i)[-TAIL:].mean() for i in range(2)]
+        assert float(rows[game]["predicted_steps_per_trial"]) == pytest.approx(np.mean(each), rel=1e-3)
+        assert rows[game]["trials"] == "10" and rows[game]["agent_steps_per_second"] == "1000"
+        assert float(rows[game]["frames_per_episode"]) == pytest.approx(
+            5 * np.mean([_lengths(game, i)[-TAIL:].mean() for i in range(2)]), abs=0.5
+        )
+        total += 10 * np.mean(each) / 1000 / 3600
+    printed = capsys.readouterr().out
+    assert f"total: {total:,.1f} core-hours" in printed
+    assert "on    64 cores:" in printed and "on  1024 cores:" in printed
+
+
+def test_a_sweep_that_is_not_atari_is_refused(tmp_path, capsys):
+    f = tmp_path / "mc.yaml"
+    f.write_text("name: mc\nenv: {id: MountainCar-v0}\nhashing: standard\nm: 50\nalpha: 0.5\n")
+    assert main([str(f), "--from", "x", "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"]) == 2
+    assert "is not an Atari sweep" in capsys.readouterr().err
