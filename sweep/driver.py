@@ -394,7 +394,7 @@ class Driver:
             if isinstance(err, ClaimLost):
                 raise  # the sweep's runs and parent are the other driver's now: touch nothing
             if not is_interrupt(err):
-                self._abandon()
+                self._abandon(store_usable=not isinstance(err, StoreDamaged))
                 raise
             self.stats.interrupted = True
             self._interrupt()
@@ -426,10 +426,17 @@ class Driver:
                             signal.signal(sig, handler)
         self._worker_cls = ray.remote(TrialWorker).options(num_cpus=1, max_concurrency=2, max_restarts=0)
 
-    def _abandon(self) -> None:
+    def _abandon(self, store_usable: bool = True) -> None:
         """The driver itself failed (no workers could start, the cluster went away, ...): leave
-        nothing RUNNING, so that the next run resumes cleanly."""
+        nothing RUNNING, so that the next run resumes cleanly.
+
+        With the store past use (``StoreDamaged``: corrupt, or its disk full) no write can succeed, and
+        on a full disk each one waited out SQLite's lock timeout and the retries, over a minute in all;
+        so only the workers are stopped, and the next run's start-up marks what this one left RUNNING.
+        """
         self._stop_workers()
+        if not store_usable:
+            return
         tr = self.tracking
         try:
             running = [r for r in tr.trial_runs(self._experiment_id) if r.info.status == "RUNNING"]
