@@ -310,6 +310,11 @@ def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_p
         assert row.diverged_games == int((row.hashing, row.alpha) == ("standard", 0.5))
     chosen = {r.hashing: r.alpha for r in selection.itertuples() if r.selected}
     assert chosen == {"standard": 0.1, "tug_of_war": 0.5}
+    # Beside each selection, the paper's own alpha for that (hashing, m = 1,000) (Sec. 4.2.2).
+    assert dict(zip(selection["hashing"], selection["paper_alpha"], strict=False)) == {
+        "standard": 0.01,
+        "tug_of_war": 0.5,
+    }
     # The cross-game analysis then runs on the selected configurations only.
     assert set(zip(rep.scores["hashing"], rep.scores["alpha"], strict=True)) == set(chosen.items())
     assert (rep.scores[rep.scores["hashing"] == "tug_of_war"]["z"] == 1.0).all()

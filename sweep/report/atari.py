@@ -21,6 +21,7 @@ from sweep.report.summary import PAIRS
 from sweep.stats import welch
 
 __all__ = [
+    "PAPER_ALPHAS",
     "TIE_RTOL",
     "game_name",
     "normalized_scores",
@@ -29,6 +30,16 @@ __all__ = [
     "welch_counts",
     "plot_score_distribution",
 ]
+
+PAPER_ALPHAS: dict[tuple[str, int], float] = {
+    ("standard", 1000): 0.01,
+    ("standard", 5000): 0.05,
+    ("standard", 20000): 0.2,
+    ("tug_of_war", 1000): 0.5,
+    ("tug_of_war", 5000): 0.5,
+    ("tug_of_war", 20000): 0.5,
+}
+"""The alpha the paper chose per (hashing, m) with its own alpha sweep (Sec. 4.2.2), beside the selection."""
 
 TIE_RTOL = 1e-12
 """Scores of a game closer than this (relative) count as equal for the all-equal rule."""
@@ -104,9 +115,10 @@ def atari_alpha_selection(scores: pd.DataFrame) -> pd.DataFrame:
     to the smaller alpha.  A (hashing, m) whose every alpha diverged somewhere has no selection.
 
     :returns: one row per (hashing, m, alpha): ``games`` (with a score), ``diverged_games``,
-        ``mean_z`` and ``selected`` (bool).
+        ``mean_z``, ``selected`` (bool) and ``paper_alpha`` (``PAPER_ALPHAS``' value for the
+        (hashing, m), NaN where the paper ran no such configuration).
     """
-    cols = ["hashing", "m", "alpha", "games", "diverged_games", "mean_z", "selected"]
+    cols = ["hashing", "m", "alpha", "games", "diverged_games", "mean_z", "selected", "paper_alpha"]
     if scores.empty:
         return pd.DataFrame(columns=cols)
     g = scores.groupby(["hashing", "m", "alpha"], sort=True)
@@ -124,6 +136,7 @@ def atari_alpha_selection(scores: pd.DataFrame) -> pd.DataFrame:
         if not ok.empty:
             best = ok.sort_values(["mean_z", "alpha"], ascending=[False, True]).index[0]
             out.loc[best, "selected"] = True
+    out["paper_alpha"] = [PAPER_ALPHAS.get((h, int(m)), np.nan) for h, m in zip(out["hashing"], out["m"], strict=True)]
     return out[cols]
 
 
