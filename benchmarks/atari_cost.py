@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import argparse
 import collections
-import csv
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from benchmarks.paper_cost import print_table, write_table
 
 TAIL = 100
 """Episodes at the end of a short trial whose mean length stands for every later episode."""
@@ -80,18 +80,16 @@ def main(argv: list[str] | None = None) -> int:
         return [] if exp is None else list(finished(tr.trial_runs(exp)).values())
 
     per_game: dict[str, list[tuple[float, float, float, bool]]] = collections.defaultdict(list)
-    with tempfile.TemporaryDirectory(prefix="atari-cost-") as tmp:
-        for r in finished_runs(args.short):
-            game = r.data.params.get("env_id", "")
-            if not is_atari(game) or game not in trials_per_game:
-                continue
-            lengths = np.loadtxt(tr.client.download_artifacts(r.info.run_id, "curve.csv", tmp), delimiter=",",
-                                 skiprows=1, usecols=2, ndmin=1)  # fmt: skip
-            diverged = r.data.tags.get("outcome") == "diverged"
-            m = r.data.metrics
-            rate = m["steps"] / m["seconds"] if m.get("seconds") else float("nan")
-            tail = float(lengths[-TAIL:].mean()) if lengths.size else float("nan")
-            per_game[game].append((predicted_steps(lengths, first.episodes, max_steps, diverged), rate, tail, diverged))
+    for r in finished_runs(args.short):
+        game = r.data.params.get("env_id", "")
+        if not is_atari(game) or game not in trials_per_game:
+            continue
+        lengths = np.asarray(tr.read_curve(r.info.run_id)["length"], dtype=float)
+        diverged = r.data.tags.get("outcome") == "diverged"
+        m = r.data.metrics
+        rate = m["steps"] / m["seconds"] if m.get("seconds") else float("nan")
+        tail = float(lengths[-TAIL:].mean()) if lengths.size else float("nan")
+        per_game[game].append((predicted_steps(lengths, first.episodes, max_steps, diverged), rate, tail, diverged))
     if not per_game:
         print(f"error: {args.short!r} has no FINISHED trial of the games of {spec.name!r}", file=sys.stderr)
         return 2
@@ -124,21 +122,13 @@ def main(argv: list[str] | None = None) -> int:
         )
     budget = f"{first.episodes} episodes" + (f" or {first.max_frames:,} frames" if first.max_frames else "")
     print(f"{spec.name}: {budget} a trial, predicted from {args.short} (last {TAIL} episodes' length)")
-    cols = list(rows[0])
-    width = {c: max(len(c), *(len(str(row[c])) for row in rows)) for c in cols}
-    for row in [dict(zip(cols, cols, strict=True)), *rows]:
-        print("  ".join(f"{row[c]!s:>{width[c]}}" for c in cols))
+    print_table(rows)
     missing = sorted(set(trials_per_game) - set(per_game))
     print(f"total: {total_hours:,.1f} core-hours" + (f" ({len(missing)} games have no prediction)" if missing else ""))
     print(f"longest single trial: {longest:.1f} h")
     for c in cores:
         print(f"  on {c:>5} cores: {max(total_hours / c, longest):,.1f} h wall")
-    if args.out:
-        with args.out.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=cols)
-            w.writeheader()
-            w.writerows(rows)
-        print(f"wrote {args.out}")
+    write_table(rows, args.out)
     return 0
 
 

@@ -121,22 +121,33 @@ def main(argv: list[str] | None = None) -> int:
     total = sum(trials_per_m[m] * sum(v) / len(v) for m, v in predicted.items())
     print(f"{spec.name}: {long[0]} episodes + {long[1]} evaluation episodes a trial, predicted from {args.short}")
     print(f"rate: {rate:,.0f} agent steps per second per worker ({rate_from})")
-    cols = list(rows[0])
-    width = {c: max(len(c), *(len(str(row[c])) for row in rows)) for c in cols}
-    for row in [dict(zip(cols, cols, strict=True)), *rows]:
-        print("  ".join(f"{row[c]!s:>{width[c]}}" for c in cols))
+    print_table(rows)
     missing = sorted(set(trials_per_m) - set(predicted))
     print(
         f"total: {total:.3g} agent steps, {total / rate / 3600:.1f} core-hours"
         + (f" (no prediction for m = {missing})" if missing else "")
     )
-    if args.out:
-        with args.out.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=cols)
-            w.writeheader()
-            w.writerows(rows)
-        print(f"wrote {args.out}")
+    write_table(rows, args.out)
     return 0
+
+
+def print_table(rows: list[dict]) -> None:
+    """The rows (one dict each, the same keys) as right-aligned columns under their names."""
+    cols = list(rows[0])
+    width = {c: max(len(c), *(len(str(row[c])) for row in rows)) for c in cols}
+    for row in [dict(zip(cols, cols, strict=True)), *rows]:
+        print("  ".join(f"{row[c]!s:>{width[c]}}" for c in cols))
+
+
+def write_table(rows: list[dict], out: Path | None) -> None:
+    """The rows as CSV at ``out`` (nothing when ``out`` is None)."""
+    if out is None:
+        return
+    with out.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

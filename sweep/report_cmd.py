@@ -84,6 +84,7 @@ def main(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from sweep.report.build import make_report
+    from sweep.report.learning import RANDOM_EPISODES
     from sweep.safe_files import UnsafeOutput, check_out_dir, publish
     from sweep.tracking import TrackingError, slug, sqlite_path
 
@@ -100,14 +101,13 @@ def main(args: argparse.Namespace) -> int:
         check_out_dir(Path(out))  # a link in the way is refused before any work, and nothing is made yet
         # Drawn in a private directory, then moved into --out without following links (sweep.safe_files).
         with tempfile.TemporaryDirectory(prefix="sweep-report-") as staging:
-            extra = {} if args.random_episodes is None else {"random_episodes": args.random_episodes}
             rep = make_report(
                 name,
                 uri,
                 staging,
                 diverged_at_cap=args.diverged_at_cap,
                 include_incomplete=args.include_incomplete,
-                **extra,
+                random_episodes=RANDOM_EPISODES if args.random_episodes is None else args.random_episodes,
             )
             rep.files, replaced = publish(Path(staging), Path(out), rep.files)
             rep.notes += replaced

@@ -211,9 +211,10 @@ def select_trials(spec: SweepSpec, only: Sequence[str]) -> tuple[Trial, ...]:
         if key not in names:
             raise SpecError("--only", f"unknown key {key!r} (the trials of this file are named by {', '.join(names)})")
         wanted.setdefault(key, []).extend(v.strip() for v in values.split(","))
+    per_trial = [_trial_values(t) for t in spec.trials]
     have: dict[str, list[str]] = {k: [] for k in names}
-    for t in spec.trials:
-        for k, v in _trial_values(t).items():
+    for named in per_trial:
+        for k, v in named.items():
             if v not in have[k]:
                 have[k].append(v)
     for key, values in wanted.items():
@@ -221,7 +222,9 @@ def select_trials(spec: SweepSpec, only: Sequence[str]) -> tuple[Trial, ...]:
             if not any(_same_value(v, h) for h in have[key]):
                 raise SpecError("--only", f"{key}={v} matches no cell of this file ({key}: {', '.join(have[key])})")
     picked = tuple(
-        t for t in spec.trials if all(any(_same_value(v, _trial_values(t)[k]) for v in vs) for k, vs in wanted.items())
+        t
+        for t, named in zip(spec.trials, per_trial, strict=True)
+        if all(any(_same_value(v, named[k]) for v in vs) for k, vs in wanted.items())
     )
     if not picked:
         raise SpecError("--only", f"no cell of this file matches all of {' '.join(only)}")

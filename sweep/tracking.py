@@ -804,6 +804,18 @@ class Tracking:
                 Path(tmp, name).write_text(text, encoding="utf-8")
             self._call("log_artifacts", run_id, tmp)
 
+    def read_curve(self, run_id: str) -> dict[str, list]:
+        """A FINISHED trial's ``curve.csv`` (``curve_csv``): ``episode``, ``return`` and ``length`` columns."""
+        with tempfile.TemporaryDirectory(prefix="sweep-curve-") as tmp:
+            local = self._call("download_artifacts", run_id, "curve.csv", tmp)
+            with open(local, newline="") as f:
+                rows = list(csv.DictReader(f))
+        return {
+            "episode": [int(r["episode"]) for r in rows],
+            "return": [float(r["return"]) for r in rows],
+            "length": [int(r["length"]) for r in rows],
+        }
+
     def status(self, run_id: str) -> str:
         return self._call("get_run", run_id).info.status
 

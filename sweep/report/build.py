@@ -234,8 +234,6 @@ def _atari_learning(
     rep: Report, runs: pd.DataFrame, atari: pd.DataFrame, out: Path, tracking: Tracking, random_episodes: int
 ) -> None:
     """The learning curves and the test against random play, at every alpha, from each trial's curve.csv."""
-    import tempfile
-
     from trials.baselines import random_agent_atari
 
     fin = runs[(runs["status"] == "FINISHED") & runs["params.env_id"].astype(str).map(is_atari)]
@@ -245,13 +243,12 @@ def _atari_learning(
     if len(protocols) > 1:
         rep.notes.append(f"the Atari learning curves pool runs of protocols {', '.join(sorted(protocols))}")
     protocol = sorted(protocols)[0]
-    parts = []
-    with tempfile.TemporaryDirectory(prefix="curves-") as tmp:
-        for t in atari.itertuples(index=False):
-            local = tracking.client.download_artifacts(run_of[t.key], "curve.csv", tmp)
-            c = pd.read_csv(local)
-            parts.append(c.assign(key=t.key, env_id=t.env_id, game=game_name(t.env_id), hashing=t.hashing, m=t.m,
-                                  alpha=t.alpha))  # fmt: skip
+    parts = [
+        pd.DataFrame(tracking.read_curve(run_of[t.key])).assign(
+            key=t.key, env_id=t.env_id, game=game_name(t.env_id), hashing=t.hashing, m=t.m, alpha=t.alpha
+        )
+        for t in atari.itertuples(index=False)
+    ]
     curves = episode_frames(pd.concat(parts, ignore_index=True), protocol)
     max_frames = float(frames_of.max()) if frames_of.notna().any() else float(curves["frames"].max())
     random_scores = {
