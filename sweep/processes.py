@@ -49,11 +49,16 @@ def process_identity(pid: int) -> str:
     """``boot id:start time`` of a process (Linux ``/proc``), or "" where that cannot be read."""
     try:
         boot = Path("/proc/sys/kernel/random/boot_id").read_text().strip()
-        stat = Path(f"/proc/{pid}/stat").read_text()
+        fields = _stat_fields(pid)
     except OSError:
         return ""
-    fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) ", which may hold spaces
     return f"{boot}:{fields[19]}"  # field 22 of proc(5): the start time, in clock ticks since boot
+
+
+def _stat_fields(pid: int) -> list[str]:
+    """Fields 3 on of ``/proc/PID/stat`` (proc(5)): after "pid (comm) ", since comm may hold spaces."""
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    return stat[stat.rindex(")") + 2 :].split()
 
 
 def driver_alive_here(who: str, identity: str) -> bool | None:
@@ -80,9 +85,8 @@ def gone_here(host: str, pid: int) -> bool:
     if host != socket.gethostname():
         return False
     try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
+        return _stat_fields(pid)[0] == "Z"  # field 3: the state
     except FileNotFoundError:
         return True
     except OSError:
         return False
-    return stat[stat.rindex(")") + 2 :].split()[0] == "Z"
