@@ -67,12 +67,20 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=main)
 
 
+def _exact(frame, columns) -> dict:
+    """``to_string`` formatters that print these float columns exactly: at the tables' two decimals an
+    alpha of 0.005 would read as 0.01."""
+    import pandas as pd
+
+    return {c: "{:g}".format for c in columns if c in frame and pd.api.types.is_float_dtype(frame[c])}
+
+
 def _comparison_text(comparison) -> str:
     shown = ["env_id", "m", "method", "method_alpha", "method_steps", "baseline", "baseline_alpha"]
     return (
         comparison[shown + ["baseline_steps", "verdict"]]
         .assign(p_value=comparison["p_value"].map(lambda p: f"{p:.3g}"))
-        .to_string(index=False)
+        .to_string(index=False, formatters=_exact(comparison, ["method_alpha", "baseline_alpha"]))
     )
 
 
@@ -122,7 +130,7 @@ def main(args: argparse.Namespace) -> int:
     lead = shown[: shown.index("trials")] if "trials" in shown else shown
     cols = lead + [c for c in shown if c in ("trials", "diverged", "failed") or c.endswith(("_mean", "_ci95"))]
     with pd.option_context("display.width", 200, "display.max_columns", 50, "display.float_format", "{:.2f}".format):
-        print(rep.table[cols].to_string(index=False))
+        print(rep.table[cols].to_string(index=False, formatters=_exact(rep.table, lead)))
         if not rep.comparison.empty:
             print(
                 "\nFigure 2 (Sec. 4.2.1): evaluation steps to goal at each method's best never-diverged alpha "

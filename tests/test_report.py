@@ -633,3 +633,15 @@ def test_a_single_m_still_shows_its_methods_side_by_side_not_as_different_m():
     assert hi - lo == pytest.approx(0.6) and (lo + hi) / 2 == pytest.approx(2.0)
     assert many.get_xlim() == before  # 1.7 decades already: left as matplotlib fitted it
     plt.close(fig)
+
+
+def test_printed_comparisons_show_a_step_size_of_0_005_exactly_beside_two_decimal_steps():
+    """The console tables print at two decimals; an alpha of 0.005 (the screen's lowest) once read as 0.01."""
+    from sweep.report_cmd import _comparison_text
+
+    row = dict(env_id="MountainCar-v0", m=20, method="tug_of_war", method_alpha=0.005, method_steps=1234.567,
+               baseline="standard", baseline_alpha=0.01, baseline_steps=999.0, verdict="indistinguishable",
+               p_value=0.5)  # fmt: skip
+    with pd.option_context("display.float_format", "{:.2f}".format):
+        text = _comparison_text(pd.DataFrame([row]))
+    assert " 0.005 " in text and " 0.01 " in text and "1234.57" in text
