@@ -295,6 +295,12 @@ def full_vector_values(traj: Trajectory, plan: TrialPlan) -> np.ndarray:
     return q
 
 
+def _writable(array: np.ndarray) -> np.ndarray:
+    """``array``, copied if read-only.  A Ray task gets read-only views of the object store, and numba compiles
+    ``bias_sums`` a second time for read-only arrays (about 30 s of CPU per worker); the values are the same."""
+    return array if array.flags.writeable else array.copy()
+
+
 def run_chunk(
     traj: Trajectory,
     plan: TrialPlan,
@@ -317,10 +323,10 @@ def run_chunk(
         params,
         local,
         uniq,
-        traj.actions,
-        traj.rewards,
-        traj.terminal,
-        q_full,
+        _writable(traj.actions),
+        _writable(traj.rewards),
+        _writable(traj.terminal),
+        _writable(q_full),
         traj.n_actions,
         plan.m,
         plan.table_weights,

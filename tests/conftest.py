@@ -2,14 +2,43 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
 import textwrap
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Fill numba's cache once (``tests/warm_cache.py``), in two processes, before pytest-xdist starts its
+    workers: on a clean checkout they and their Ray actors would otherwise compile the same kernels at once.
+
+    Skipped in an xdist worker (its controller did it) and in a one-process run (``-n 0``), where each
+    kernel is compiled once anyway.  A part that fails is reported and the tests compile as they go.
+    """
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    from tests.warm_cache import GROUPS
+
+    started = time.monotonic()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])))
+    script = str(REPO / "tests" / "warm_cache.py")
+    quiet = dict(cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    procs = [subprocess.Popen([sys.executable, script, *group], **quiet) for group in GROUPS]
+    for group, proc in zip(GROUPS, procs, strict=True):
+        _, err = proc.communicate()
+        if proc.returncode != 0:
+            tail = "\n".join(err.strip().splitlines()[-5:])
+            part = " ".join(group)
+            sys.stderr.write(f"warm_cache {part} exited {proc.returncode}; the tests compile as they go:\n{tail}\n")
+    sys.stderr.write(f"numba's cache warmed in {time.monotonic() - started:.0f} s (tests/warm_cache.py)\n")
 
 
 @pytest.fixture(scope="session")
