@@ -47,25 +47,27 @@ def test_a_run_recorded_before_trace_threshold_existed_reads_as_the_old_cut_off(
     assert [r.data.params["trace_threshold"] for r in tracking.trial_runs(exp)] == ["0.01", "0.0"]
 
 
-def test_resuming_an_old_sweep_under_exact_traces_is_refused(make_sweep_store, tmp_path):
+def test_resuming_an_old_sweep_under_exact_traces_is_refused(make_sweep_store, tmp_path, ray_local, capsys):
     """Old FINISHED runs dropped traces below 0.01; the file now asks for exact traces: exit 2, naming it.
 
-    With ``trace_threshold: 0.01`` in the file the same store resumes (the trial is already done).
+    With ``trace_threshold: 0.01`` in the file the same store resumes (the trial is already done).  In this
+    process (``sweep.cli.main``), on the session's Ray: what is tested is the resume check, not start-up.
     """
+    from sweep.cli import main
+
     uri, tracking, spec, exp, _ = make_sweep_store("legacy-resume", SWEEP)
     trial = spec.trials[0]
     old = {k: v for k, v in trial_params(trial.config, spec.feature_kind).items() if k != "trace_threshold"}
     _plant_finished(tracking, exp, trial.key, old)
     f = tmp_path / "sweep.yaml"
     f.write_text(SWEEP)
-    cmd = [sys.executable, "-m", "sweep.cli", "run", str(f), "--tracking-uri", uri]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert p.returncode == 2, p.stderr
-    assert "trace_threshold was 0.01" in p.stderr
+    cmd = ["run", str(f), "--tracking-uri", uri]
+    assert main(cmd) == 2
+    assert "trace_threshold was 0.01" in capsys.readouterr().err
     f.write_text(SWEEP + "trace_threshold: 0.01\n")
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    assert "1 already FINISHED, 0 to run" in p.stderr + p.stdout
+    assert main(cmd) == 0
+    printed = capsys.readouterr()
+    assert "1 already FINISHED, 0 to run" in printed.err + printed.out
 
 
 _RACER = textwrap.dedent(
