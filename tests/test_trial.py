@@ -163,6 +163,42 @@ def test_derive_seed_is_deterministic_and_separates_parts():
     assert 0 <= derive_seed(2**64 - 1, "x") < 2**63
 
 
+def _derive_seed_as_first_written(*parts):
+    """``derive_seed`` as it was written before its speed-up, with a list of ints: the seeds of every
+    sweep already run (and of the trials in the store) came from this."""
+    words = []
+    for p in parts:
+        if isinstance(p, str):
+            words.extend(p.encode("utf-8"))
+            words.append(0x100)
+        else:
+            words.append(int(p) & 0xFFFFFFFFFFFFFFFF)
+    state = np.random.SeedSequence(words).generate_state(2, np.uint32)
+    return int((int(state[0]) << 31) ^ int(state[1])) & ((1 << 63) - 1)
+
+
+def test_derive_seed_gives_the_seeds_of_its_first_form_on_keys_edges_and_random_parts():
+    rng = np.random.default_rng(20261223)
+    cases = [(0,), (1, "hash"), (2**32 - 1,), (2**32,), (2**64 - 1, "x"), (-1, "env"), ("",), ("é|m=20",)]
+    cases += [("screen|env_id=MountainCar-v0,hashing=standard,m=20,alpha=0.005,trial=3", 2013, "hash")]
+    alphabet = list("abcé|=,.0123 ")
+    for _ in range(2000):
+        parts = []
+        for _ in range(int(rng.integers(1, 5))):
+            kind = rng.integers(4)
+            if kind == 0:
+                parts.append("".join(rng.choice(alphabet, size=int(rng.integers(0, 40)))))
+            elif kind == 1:
+                parts.append(int(rng.integers(0, 2**32)))
+            elif kind == 2:
+                parts.append(int(rng.integers(0, 2**63)) * 2 + int(rng.integers(2)))  # up to 2**64 - 1
+            else:
+                parts.append(-int(rng.integers(1, 2**62)))
+        cases.append(tuple(parts))
+    for parts in cases:
+        assert derive_seed(*parts) == _derive_seed_as_first_written(*parts), parts
+
+
 def test_trial_with_shortcut_equals_generic_path_that_runs_every_episode():
     c = dict(hashing="standard", m=400, alpha=0.1, epsilon=0.0, episodes=30, eval_episodes=200, seed=2)
     fast, slow = (run_trial(TrialConfig(**c, path=p)) for p in ("compiled", "generic"))
