@@ -93,33 +93,18 @@ def test_chunks_are_deterministic_and_distinct():
     assert a[:, 0].min() >= 1
 
 
-def test_cli_writes_csv_and_figure(tmp_path):
+def test_cli_writes_csv_and_figure(tmp_path, capsys, monkeypatch):
+    """``sweep bias`` on Acrobot through the CLI's entry point, in this process (``_bias_cli``)."""
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)  # log nothing
+    from sweep.cli import main
+
     out = tmp_path / "bias"
-    p = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sweep.cli",
-            "bias",
-            "--env",
-            "Acrobot-v1",
-            "--hash-functions",
-            "500",
-            "--steps",
-            "150",
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert p.returncode == 0, p.stderr
+    assert main(["bias", "--env", "Acrobot-v1", "--hash-functions", "500", "--steps", "150", "--out", str(out)]) == 0
     frame = pd.read_csv(out / "bias.csv")
     assert list(frame.columns) == ["step", "method", "bias", "mse", "n"]
     assert set(frame["method"]) == set(BIAS_METHODS) and len(frame) == 3 * 150 and (frame["n"] == 500).all()
     assert (out / "bias.png").stat().st_size > 10_000
-    summary = json.loads(p.stdout.strip().splitlines()[-1])
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["bias_ratio_standard_over_tug_of_war"] > 10
     assert summary["layout"] == "shared" and summary["weights"] == 100  # the default: one table of m
 
