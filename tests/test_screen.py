@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -56,3 +57,18 @@ def test_the_paper_budget_runs_use_the_book_acrobot_replacing_traces_and_the_ext
             100,
         )
         assert len({t.config.alpha for t in spec.trials}) == 7
+
+
+def test_run_c_is_the_screened_bias_ablation_at_the_paper_budget_on_the_same_keys_and_seeds():
+    """Run (c) of issue 20: the screened variant that moved verdicts, with only the budget changed."""
+    root = SCREEN.parent
+    screened = load_spec(SCREEN / "screen_mountain_car_action_bias.yaml")
+    paper = load_spec(root / "mountain_car_paper_action_bias.yaml")
+    budget = dict(episodes=10_000, eval_episodes=500)
+    first = {t.key: t.config for t in screened.trials}
+    assert paper.trials_per_cell == 100 and len(paper.trials) == 10 * len(screened.trials)
+    for t in paper.trials:
+        c = t.config
+        assert (c.traces, c.action_bias, c.episodes, c.eval_episodes) == ("accumulating", "unhashed", 10_000, 500)
+        if t.key in first:  # trials 0-9: the screen's trial, hash function and streams, at the paper's budget
+            assert c == dataclasses.replace(first[t.key], **budget)
