@@ -39,6 +39,8 @@ def _plant(c, index: int) -> dict:
         steps, start = CAP, 20.0  # stalled at the cap with a start value near zero
     if c.hashing == "standard" and c.m == 200 and c.alpha == 0.01 and index == 0:
         steps, start = CAP, -5.0 * CAP  # stalled, its start value far below what any policy costs
+    if c.hashing == "tug_of_war" and c.m == 50 and c.alpha == 0.1 and index == 3:
+        steps, start = CAP, 4.0 * CAP  # stalled, its start value far above any policy's (all are <= 0)
     return dict(steps=steps, q_min=min(low, start), q_max=high, q_abs_max=max(abs(low), abs(high)), q_start=start)
 
 
@@ -122,9 +124,11 @@ def test_value_estimates_count_stalled_trials_by_where_their_start_value_ended(p
     for h, m in planted.groupby(["hashing", "m"]).groups:
         s = stalled[(stalled["hashing"] == h) & (stalled["m"] == m)]
         assert v.loc[(h, m), "stalled"] == len(s)
-        assert v.loc[(h, m), "stalled_near_zero"] == int((s["q_start"] > -100).sum())
+        assert v.loc[(h, m), "stalled_near_zero"] == int((s["q_start"].abs() < 100).sum())
+        assert v.loc[(h, m), "stalled_positive"] == int((s["q_start"] >= 100).sum())
         assert v.loc[(h, m), "stalled_below_cap"] == int((s["q_start"] < -CAP).sum())
-    assert v.loc[("tug_of_war", 50), "stalled_near_zero"] == 4
+    # +20 is near zero; +4 cap, once counted with it (the bound was one-sided), is counted apart
+    assert v.loc[("tug_of_war", 50), ["stalled", "stalled_near_zero", "stalled_positive"]].tolist() == [4, 3, 1]
     assert v.loc[("standard", 200), "stalled_below_cap"] == 1
 
 

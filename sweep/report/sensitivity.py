@@ -33,8 +33,9 @@ __all__ = [
     "plot_value_estimates",
 ]
 
-NEAR_ZERO = -100.0
-"""A stalled trial's start value above this is "near zero": a policy at a 5,000-step cap costs 50x more."""
+NEAR_ZERO = 100.0
+"""A stalled trial's start value within +-this is "near zero": a policy at a 5,000-step cap costs 50x more.
+At or above +this it is counted apart (``stalled_positive``): every true value is at most 0."""
 
 
 def alpha_sensitivity(trials: pd.DataFrame) -> pd.DataFrame:
@@ -154,9 +155,10 @@ def plot_alpha_sensitivity(sensitivity: pd.DataFrame, performance: pd.DataFrame,
 def value_estimates(trials: pd.DataFrame) -> pd.DataFrame:
     """Per (env_id, hashing, m): the completed trials with a recorded ``q_start``, how many of them stalled
     (every evaluation episode at the cap), and among the stalled ones how many end with the start value near
-    zero (above ``NEAR_ZERO``) or below -cap, with the median start value of stalled and of other trials,
-    and how many completed trials went out of range (``classic.out_of_range``)."""
-    cols = ["env_id", "hashing", "m", "completed", "stalled", "stalled_near_zero", "stalled_below_cap"]
+    zero (within +-``NEAR_ZERO``), at or above +``NEAR_ZERO``, or below -cap, with the median start value of
+    stalled and of other trials, and how many completed trials went out of range (``classic.out_of_range``)."""
+    cols = ["env_id", "hashing", "m", "completed", "stalled", "stalled_near_zero", "stalled_positive"]
+    cols += ["stalled_below_cap"]
     cols += ["q_start_median_stalled", "q_start_median_other", "out_of_range"]
     if "q_start" not in trials:
         return pd.DataFrame(columns=cols)
@@ -174,7 +176,8 @@ def value_estimates(trials: pd.DataFrame) -> pd.DataFrame:
                 m=int(m),
                 completed=int(len(g)),
                 stalled=int(stalled.sum()),
-                stalled_near_zero=int((stalled & (q > NEAR_ZERO)).sum()),
+                stalled_near_zero=int((stalled & (q.abs() < NEAR_ZERO)).sum()),
+                stalled_positive=int((stalled & (q >= NEAR_ZERO)).sum()),
                 stalled_below_cap=int((stalled & (q < -cap)).sum()),
                 q_start_median_stalled=float(q[stalled].median()) if stalled.any() else math.nan,
                 q_start_median_other=float(q[~stalled].median()) if (~stalled).any() else math.nan,
@@ -204,7 +207,11 @@ def plot_value_estimates(trials: pd.DataFrame, path: Path, name: str) -> Path:
             ax.plot(h["eval_length_mean"], h["q_start"], style.METHOD_MARKERS.get(hashing, "o"), markersize=2.5,
                     alpha=0.35, color=style.colour(hashing), label=style.method_label(hashing))  # fmt: skip
         ax.axhspan(-cap, 0.0, color="0.85", zorder=0, label="possible values [−cap, 0]")
-        ax.axhline(NEAR_ZERO, color="0.4", linestyle=":", linewidth=0.8, label=f"start value {NEAR_ZERO:g}")
+        for bound in (-NEAR_ZERO, NEAR_ZERO):
+            ax.axhline(bound, color="0.4", linestyle=":", linewidth=0.8)
+        ax.plot(
+            [], [], color="0.4", linestyle=":", linewidth=0.8, label=f"near zero: start value within ±{NEAR_ZERO:g}"
+        )
         # A value consistent with the policy the trial follows: Q(start) = -(its steps to goal), the diagonal.
         xs = np.geomspace(max(1.0, float(e["eval_length_mean"].min())), cap, 50)
         ax.plot(xs, -xs, color="0.3", linewidth=0.8, label="Q(start) = −steps (the policy's own value)")
