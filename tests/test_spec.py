@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from sweep.report.atari import PAPER_ALPHAS
 from sweep.spec import SpecError, load_spec, parse_spec
 
 REPO = Path(__file__).resolve().parents[1]
@@ -316,14 +317,9 @@ TEST_GAMES = (
     "montezuma_revenge ms_pacman name_this_game pong pooyan private_eye qbert riverraid road_runner robotank "
     "skiing star_gunner tennis time_pilot tutankham up_n_down venture video_pinball wizard_of_wor zaxxon"
 ).split()
-PAPER_CASES = {
-    ("standard", 1000, 0.01),
-    ("standard", 5000, 0.05),
-    ("standard", 20000, 0.2),
-    ("tug_of_war", 1000, 0.5),
-    ("tug_of_war", 5000, 0.5),
-    ("tug_of_war", 20000, 0.5),
-}
+# The paper's 6 configurations, from the report's table of them, so that the presets and the alpha
+# selection's paper_alpha column are held to one list.
+PAPER_CASES = {(hashing, m, alpha) for (hashing, m), alpha in PAPER_ALPHAS.items()}
 
 
 def test_atari_kind_takes_ale_ids_and_scores_on_training():

@@ -10,22 +10,17 @@ slower than a warm one.  On a warm cache each part only loads what is cached (ab
 from __future__ import annotations
 
 import sys
+from functools import partial
 
 
-def _loop() -> None:
-    """The compiled Mountain Car / Acrobot episode loop (``trials.loops``)."""
+def _mountain_car(path: str) -> None:
+    """A two-episode Mountain Car trial on one episode loop: ``compiled`` compiles the loop of
+    ``trials.loops``; ``generic`` the learner's kernels one call at a time (``agents.sarsa``), as the
+    gymnasium path calls them."""
     from trials.config import TrialConfig
     from trials.trial import run_trial
 
-    run_trial(TrialConfig(env_id="MountainCar-v0", alpha=0.2, episodes=2, eval_episodes=1, seed=4, path="compiled"))
-
-
-def _generic() -> None:
-    """The learner's kernels one call at a time (``agents.sarsa``), as the generic gymnasium path calls them."""
-    from trials.config import TrialConfig
-    from trials.trial import run_trial
-
-    run_trial(TrialConfig(env_id="MountainCar-v0", alpha=0.2, episodes=2, eval_episodes=1, seed=4, path="generic"))
+    run_trial(TrialConfig(env_id="MountainCar-v0", alpha=0.2, episodes=2, eval_episodes=1, seed=4, path=path))
 
 
 def _atari() -> None:
@@ -49,7 +44,12 @@ def _bias() -> None:
     run_chunk(traj, replay_plan(traj, "per_action", 0.01, 1.0, m=100), 0, 0, 10, q)
 
 
-PARTS = {"loop": _loop, "generic": _generic, "atari": _atari, "bias": _bias}
+PARTS = {
+    "loop": partial(_mountain_car, "compiled"),
+    "generic": partial(_mountain_car, "generic"),
+    "atari": _atari,
+    "bias": _bias,
+}
 # Two groups of about equal compile time (loop ~45 s; generic, atari and bias ~42 s together), one per core.
 GROUPS = (("loop",), ("generic", "atari", "bias"))
 

@@ -207,11 +207,9 @@ def plot_value_estimates(trials: pd.DataFrame, path: Path, name: str) -> Path:
             ax.plot(h["eval_length_mean"], h["q_start"], style.METHOD_MARKERS.get(hashing, "o"), markersize=2.5,
                     alpha=0.35, color=style.colour(hashing), label=style.method_label(hashing))  # fmt: skip
         ax.axhspan(-cap, 0.0, color="0.85", zorder=0, label="possible values [−cap, 0]")
-        for bound in (-NEAR_ZERO, NEAR_ZERO):
-            ax.axhline(bound, color="0.4", linestyle=":", linewidth=0.8)
-        ax.plot(
-            [], [], color="0.4", linestyle=":", linewidth=0.8, label=f"near zero: start value within ±{NEAR_ZERO:g}"
-        )
+        near = f"near zero: start value within ±{NEAR_ZERO:g}"
+        for bound, label in ((-NEAR_ZERO, near), (NEAR_ZERO, None)):
+            ax.axhline(bound, color="0.4", linestyle=":", linewidth=0.8, label=label)
         # A value consistent with the policy the trial follows: Q(start) = -(its steps to goal), the diagonal.
         xs = np.geomspace(max(1.0, float(e["eval_length_mean"].min())), cap, 50)
         ax.plot(xs, -xs, color="0.3", linewidth=0.8, label="Q(start) = −steps (the policy's own value)")
