@@ -64,6 +64,18 @@ def add_parser(subparsers) -> None:
             "DIR/learning_vs_random.csv tests the last 100 training episodes against (default: 30; 0 for none)"
         ),
     )
+    p.add_argument(
+        "--trials-csv",
+        action="append",
+        default=[],
+        metavar="CSV",
+        help=(
+            "also report the trials of CSV, a trials.csv that an earlier report wrote (repeatable): the parts "
+            "of a sweep run on other machines, or a committed report rebuilt without its store.  Needs the "
+            "sweep file; every row must be one of its trials, with the seeds it derives, and a trial given "
+            "twice must carry the same numbers.  With no store at the --tracking-uri, only these are reported"
+        ),
+    )
     p.set_defaults(func=main)
 
 
@@ -85,9 +97,17 @@ def _comparison_text(comparison) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    name = args.sweep
+    name, spec = args.sweep, None
     if Path(name).is_file() or name.endswith((".yaml", ".yml")):
-        name = load_spec_or_fail(args.sweep).name
+        spec = load_spec_or_fail(args.sweep)
+        name = spec.name
+    if args.trials_csv and spec is None:
+        print(
+            f"sweep report: --trials-csv: give the sweep file, not the name {name!r}: "
+            "its rows are checked against the file's trials",
+            file=sys.stderr,
+        )
+        return 2
 
     import pandas as pd
 
@@ -101,9 +121,21 @@ def main(args: argparse.Namespace) -> int:
         return 2
     uri = tracking_uri_or_fail(args.tracking_uri)
     db = sqlite_path(uri)
+    carried = None
+    if args.trials_csv:
+        from sweep.report.carried import CarriedError, carried_runs
+
+        try:
+            carried = carried_runs(spec, args.trials_csv)
+        except CarriedError as err:
+            print(f"sweep report: --trials-csv: {err}", file=sys.stderr)
+            return 2
     if db is not None and not db.exists():
-        print(f"sweep report: no MLflow database at {db} (give --tracking-uri)", file=sys.stderr)
-        return 2
+        if carried is None:
+            print(f"sweep report: no MLflow database at {db} (give --tracking-uri)", file=sys.stderr)
+            return 2
+        print(f"note: no MLflow database at {db}: reporting the --trials-csv trials only")
+        uri = None
     out = args.out or str(Path("reports") / slug(name))
     try:
         check_out_dir(Path(out))  # a link in the way is refused before any work, and nothing is made yet
@@ -116,6 +148,8 @@ def main(args: argparse.Namespace) -> int:
                 diverged_at_cap=args.diverged_at_cap,
                 include_incomplete=args.include_incomplete,
                 random_episodes=RANDOM_EPISODES if args.random_episodes is None else args.random_episodes,
+                carried=carried,
+                planned=spec.trials_per_cell if carried is not None else None,
             )
             rep.files, replaced = publish(Path(staging), Path(out), rep.files)
             rep.notes += replaced

@@ -24,7 +24,10 @@ _CHUNK = 1_000_000  # resampled values held in memory at once (8 MB), whatever t
 
 
 def _finite(values: Sequence[float] | np.ndarray) -> np.ndarray:
-    return np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64)
+    """The finite values, sorted.  Sorted so that every statistic here is a function of the sample, not
+    of its order: a store returns a sweep's runs in the order they finished, which parallel workers and
+    resumed sittings change, and a bootstrap resamples by position (and float sums round by order)."""
+    return np.sort(np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64))
 
 
 def mean_ci(values: Sequence[float] | np.ndarray) -> tuple[float, float, int]:

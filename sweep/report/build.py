@@ -18,6 +18,7 @@ from sweep.report.atari import (
     score_distribution,
     welch_counts,
 )
+from sweep.report.carried import CARRIED, merge_runs
 from sweep.report.classic import (
     FIGURE2_ENVS,
     figure2_comparison,
@@ -69,11 +70,13 @@ class Report:
 
 def make_report(
     name: str,
-    uri: str,
+    uri: str | None,
     out_dir: str | Path,
     diverged_at_cap: bool = False,
     include_incomplete: bool = False,
     random_episodes: int = RANDOM_EPISODES,
+    carried: pd.DataFrame | None = None,
+    planned: int | None = None,
 ) -> Report:
     """Write the report of sweep ``name`` to ``out_dir`` and log every file on its parent run (``report/``).
 
@@ -100,8 +103,12 @@ def make_report(
     Figure 2 leaves out a cell (env, hashing, m, alpha) that holds fewer FINISHED trials than the sweep file
     asks for (its ``trials``, read from the ``sweep.yaml`` on the parent run), and says so in a note and in
     the figures' titles, unless ``include_incomplete``; trials.csv and summary.csv keep every trial.
+
+    ``carried``: trial runs read from committed trials.csv files (``sweep.report.carried``), reported
+    with the store's; the store may then hold none of the sweep (``uri`` None: no store at all).
+    ``planned``: the trials per cell, when the caller has the sweep file (else read from the parent run).
     """
-    runs, exp = load_runs(uri, name)
+    runs, exp = _trial_runs(uri, name, carried)
     table = summarize(runs)
     if table.empty:
         raise TrackingError(f"sweep {name!r} has no trial runs in {uri}")
@@ -122,18 +129,42 @@ def make_report(
     files += plot_final_score(best, trials, out, name) if not best.empty else []
     rep = Report(name, table, best, files, None)
     env_ids = runs.get("params.env_id", pd.Series(dtype=object)).astype(str)
-    tracking = Tracking(uri)
-    rep.parent_run_id = tracking.find_parent(exp)
+    tracking = Tracking(uri) if uri is not None else None
+    rep.parent_run_id = tracking.find_parent(exp) if tracking is not None and exp is not None else None
+    if carried is not None and not carried.empty:
+        in_store = len(trials) - int(runs["run_id"].astype(str).str.startswith(CARRIED + ":").sum())
+        rep.notes.append(
+            f"{len(trials)} FINISHED trials: {in_store} from the store, {len(trials) - in_store} from --trials-csv"
+        )
+    if planned is None:
+        planned = _planned_trials(rep.parent_run_id)
     if trials["env_id"].isin(FIGURE2_ENVS).any():
-        _figure2_outputs(rep, runs, env_ids, trials, out, diverged_at_cap, include_incomplete)
+        _figure2_outputs(rep, runs, env_ids, trials, out, diverged_at_cap, include_incomplete, planned)
     atari = trials[trials["env_id"].map(is_atari)]
     if not atari.empty:
         _atari_outputs(rep, runs, env_ids, atari, out)
-        _atari_learning(rep, runs, atari, out, tracking, random_episodes)
+        if tracking is not None:
+            _atari_learning(rep, runs, atari, out, tracking, random_episodes)
+        else:
+            rep.notes.append("no store: the Atari learning curves, which read each trial's curve.csv, are not drawn")
     if rep.parent_run_id is not None:
         for f in files:
             tracking.log_artifact(rep.parent_run_id, str(f), "report")
     return rep
+
+
+def _trial_runs(uri: str | None, name: str, carried: pd.DataFrame | None) -> tuple[pd.DataFrame, str | None]:
+    """The store's trial runs of ``name`` with the carried ones merged in (``merge_runs``); with carried
+    runs, a store that holds none of the sweep (or no store, ``uri`` None) is not an error."""
+    if carried is None or carried.empty:
+        return load_runs(uri, name)
+    if uri is None:
+        return carried.reset_index(drop=True), None
+    try:
+        runs, exp = load_runs(uri, name)
+    except TrackingError:
+        return carried.reset_index(drop=True), None
+    return merge_runs(runs, carried), exp
 
 
 def _write_csvs(out: Path, frames: dict[str, pd.DataFrame]) -> list[Path]:
@@ -153,11 +184,12 @@ def _figure2_outputs(
     out: Path,
     diverged_at_cap: bool,
     include_incomplete: bool,
+    planned: int | None,
 ) -> None:
     """Figure 2 (Mountain Car, Acrobot) under the paper's rule, and the other readings that apply."""
     files, title = rep.files, rep.name
     if not include_incomplete:
-        trials, left_out, planned = _complete_cells(trials, _planned_trials(rep.parent_run_id))
+        trials, left_out, planned = _complete_cells(trials, planned)
         if left_out:
             rep.notes.append(
                 f"Figure 2 leaves out {left_out} cell(s) with fewer than {planned} FINISHED trials "
@@ -237,6 +269,15 @@ def _atari_learning(
     from trials.baselines import random_agent_atari
 
     fin = runs[(runs["status"] == "FINISHED") & runs["params.env_id"].astype(str).map(is_atari)]
+    carried = fin["run_id"].astype(str).str.startswith(CARRIED + ":")
+    if carried.any():
+        rep.notes.append(
+            f"the Atari learning curves leave out the {int(carried.sum())} trials from --trials-csv (no curve.csv)"
+        )
+        fin = fin[~carried]
+        atari = atari[atari["key"].isin(set(fin[f"tags.{TAG_KEY}"]))]
+        if atari.empty:
+            return
     run_of = dict(zip(fin[f"tags.{TAG_KEY}"], fin["run_id"], strict=True))
     frames_of = pd.to_numeric(fin.get("params.max_frames", pd.Series(dtype=object)), errors="coerce")
     protocols = set(fin.get("params.protocol", pd.Series(["paper"])).fillna("paper").astype(str))

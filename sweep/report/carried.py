@@ -1,0 +1,151 @@
+"""Trials carried in a report's ``trials.csv`` rather than in an MLflow store.
+
+A paper-scale sweep outlives the machine it started on: its store lives outside the checkout, and a
+new machine starts with none.  What every report commits is ``trials.csv``, one row per FINISHED
+trial with its numbers and seeds.  ``carried_runs`` reads such files back as trial runs, in the shape
+``mlflow.search_runs`` gives, so that ``sweep report FILE --trials-csv CSV`` reports the trials of the
+store and of the files together: the parts of a sweep run on different machines make one report.
+
+A row is taken only if it is one of the sweep file's own trials: its key is in the file's plan, and its
+cell, trial index, grid values and both seeds are the ones the file derives for that key.  Its other
+params are the plan's.  A key given twice (in two files, or in a file and the store) must carry the same
+numbers, so that a part run again elsewhere confirms the first run instead of silently replacing it.
+The same code and seeds give the same numbers to the last bit (the reference trials test this), so the
+comparison is exact.
+
+Carried rows have no artifacts: they feed every analysis that reads per-trial numbers (Figure 2 and
+its readings, the summary, the final-score figure, the Welch counts), not those that read a trial's
+``curve.csv`` (the Atari learning curves), which leave them out with a note.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from sweep.report.summary import METRICS, VALUE_METRICS
+from sweep.spec import SweepSpec
+from sweep.tracking import TAG_CELL, TAG_KEY, TAG_ROLE, TAG_TRIAL, TrackingError, trial_params
+
+__all__ = ["CARRIED", "CarriedError", "carried_runs", "merge_runs"]
+
+CARRIED = "carried"
+"""The ``run_id`` prefix of a carried row (``carried:FILE:LINE``): it has no run in any store."""
+
+_NUMBERS = ("steps", *METRICS, *VALUE_METRICS)
+"""The per-trial numbers ``trial_values`` reads from a run's metrics, as trials.csv names them."""
+
+_REQUIRED = ("key", "cell", "trial", "outcome", "seed", "hash_seed", "env_id", "hashing", "m", "alpha", "steps")
+
+
+class CarriedError(TrackingError):
+    """A trials.csv that cannot be carried into the report: not this sweep's, or in conflict."""
+
+
+def carried_runs(spec: SweepSpec, paths: Sequence[str | Path]) -> pd.DataFrame:
+    """The rows of ``paths`` (trials.csv files) as FINISHED trial runs of ``spec``; refused with
+    ``CarriedError`` (naming the file, line and column) unless every row is one of ``spec``'s trials."""
+    plan = {t.key: t for t in spec.trials}
+    rows: dict[str, dict] = {}
+    where: dict[str, str] = {}
+    for path in paths:
+        frame = _read(Path(path))
+        for i, row in enumerate(frame.to_dict("records")):
+            at = f"{path}, line {i + 2}"  # line 1 is the header
+            run = _as_run(spec, plan, row, at)
+            key = row["key"]
+            if key in rows:
+                _same_numbers(rows[key], run, f"{where[key]} and {at}")
+                continue
+            rows[key], where[key] = run, at
+    return pd.DataFrame(list(rows.values()))
+
+
+def merge_runs(store: pd.DataFrame, carried: pd.DataFrame) -> pd.DataFrame:
+    """The store's trial runs and the carried ones whose key has no FINISHED run there.
+
+    A key FINISHED in both must carry the same numbers (``CarriedError`` otherwise).
+    """
+    if carried.empty:
+        return store
+    key = f"tags.{TAG_KEY}"
+    if store.empty or key not in store:
+        return carried.reset_index(drop=True)
+    fin = store[store["status"] == "FINISHED"].drop_duplicates(key).set_index(key)
+    both = carried[carried[key].isin(fin.index)]
+    for run in both.to_dict("records"):
+        _same_numbers(fin.loc[run[key]].to_dict(), run, f"the store and {run['run_id'][len(CARRIED) + 1 :]}")
+    extra = carried[~carried[key].isin(fin.index)]
+    return pd.concat([store, extra], ignore_index=True) if not extra.empty else store
+
+
+def _read(path: Path) -> pd.DataFrame:
+    try:
+        # Seeds are 64-bit values, kept as the text trials.csv wrote (and trial_params logs).
+        frame = pd.read_csv(path, dtype={"seed": str, "hash_seed": str, "key": str, "cell": str})
+    except (OSError, ValueError) as err:
+        raise CarriedError(f"{path}: cannot be read as a trials.csv ({err})") from None
+    missing = [c for c in _REQUIRED if c not in frame]
+    if missing:
+        raise CarriedError(f"{path}: not a report's trials.csv (no column {', '.join(missing)})")
+    return frame
+
+
+def _as_run(spec: SweepSpec, plan: dict, row: dict, at: str) -> dict:
+    trial = plan.get(row["key"])
+    if trial is None:
+        raise CarriedError(f"{at}: key: {row['key']!r} is not a trial of sweep {spec.name!r}")
+    params = trial_params(trial.config, spec.feature_kind)
+    expected = {
+        "cell": trial.cell,
+        "trial": str(trial.index),
+        "seed": params["seed"],
+        "hash_seed": params["hash_seed"],
+        "env_id": params["env_id"],
+        "hashing": params["hashing"],
+        "m": params["m"],
+    }
+    for column, want in expected.items():
+        if str(row[column]) != want:
+            raise CarriedError(f"{at}: {column}: {row[column]!r}, where sweep {spec.name!r} has {want!r} for this key")
+    if float(row["alpha"]) != float(params["alpha"]):
+        raise CarriedError(f"{at}: alpha: {row['alpha']}, where sweep {spec.name!r} has {params['alpha']}")
+    run = {
+        "run_id": f"{CARRIED}:{at}",
+        "status": "FINISHED",
+        "start_time": pd.Timestamp(0, tz="UTC"),
+        f"tags.{TAG_ROLE}": "trial",
+        f"tags.{TAG_KEY}": trial.key,
+        f"tags.{TAG_CELL}": trial.cell,
+        f"tags.{TAG_TRIAL}": str(trial.index),
+        "tags.outcome": str(row["outcome"]),
+        **{f"params.{k}": v for k, v in params.items()},
+    }
+    for name in _NUMBERS:
+        value = row.get(name, math.nan)
+        if value is not None and not pd.isna(value):
+            run[f"metrics.{name}"] = float(value)
+    return run
+
+
+def _same_numbers(first: dict, second: dict, where: str) -> None:
+    """Refuse two records of one trial that differ in outcome or in any per-trial number."""
+    key = second[f"tags.{TAG_KEY}"]
+    if str(first.get("tags.outcome")) != str(second.get("tags.outcome")):
+        raise CarriedError(
+            f"trial {key} is recorded twice with different outcomes ({first.get('tags.outcome')} and "
+            f"{second.get('tags.outcome')}), in {where}"
+        )
+    for name in _NUMBERS:
+        a, b = first.get(f"metrics.{name}", math.nan), second.get(f"metrics.{name}", math.nan)
+        a = math.nan if a is None else float(a)
+        b = math.nan if b is None else float(b)
+        if math.isnan(a) and math.isnan(b):
+            continue
+        if math.isnan(a) or math.isnan(b):
+            continue  # one record predates the metric (a store of an older version): nothing to compare
+        if a != b:
+            raise CarriedError(f"trial {key} is recorded twice with different {name} ({a!r} and {b!r}), in {where}")

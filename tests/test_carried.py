@@ -1,0 +1,150 @@
+"""``sweep report FILE --trials-csv CSV``: trials carried in a committed trials.csv report as the store's do.
+
+The store is a real SQLite MLflow store with planted Figure 2 trials; the reports are the CLI's.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sweep.cli import main
+from trials.config import TrialResult
+
+SWEEP = """\
+name: carried-test
+seed: 29
+env: {id: MountainCar-v0}
+features: {kind: tiles}
+hashing: [standard, tug_of_war]
+m: [20, 100]
+alpha: [0.1, 0.5]
+episodes: 10
+eval_episodes: 3
+trials: 4
+"""
+
+
+@pytest.fixture(scope="module")
+def carried(make_sweep_store, tmp_path_factory):
+    """The sweep's file, its store (every trial FINISHED, one diverged per cell at alpha 0.5) and the
+    store's report."""
+    uri, tr, spec, exp, parent = make_sweep_store("carried-store", SWEEP)
+    rng = np.random.default_rng(8)
+    for t in spec.trials:
+        c = t.config
+        diverged = c.alpha == 0.5 and t.index == 3
+        steps = float(rng.integers(150, 4000))
+        ev = np.zeros(0) if diverged else np.full(c.eval_episodes, -steps)
+        result = TrialResult(
+            config=c,
+            outcome="diverged" if diverged else "completed",
+            episode_returns=-rng.integers(100, 5000, c.episodes).astype(np.float64),
+            episode_lengths=np.full(c.episodes, 500, dtype=np.int64),
+            eval_returns=ev,
+            eval_lengths=(-ev).astype(np.int64),
+            steps=500 * c.episodes,
+            seconds=1.0,
+            path="compiled",
+            n_features=810,
+            diverged_episode=c.episodes if diverged else None,
+            extra={"q_min": -steps * rng.uniform(0.5, 2), "q_max": 0.0, "q_abs_max": steps, "q_start": -steps},
+        )
+        run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
+        tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind)
+    tr.end_parent(parent, "FINISHED", {})
+    root = tmp_path_factory.mktemp("carried")
+    sweep_file = root / "carried.yaml"
+    sweep_file.write_text(SWEEP)
+    full = root / "from-store"
+    assert main(["report", str(sweep_file), "--tracking-uri", uri, "--out", str(full), "--diverged-at-cap"]) == 0
+    return sweep_file, uri, full, root
+
+
+def _csvs(folder: Path) -> dict[str, str]:
+    return {p.name: p.read_text() for p in sorted(folder.glob("*.csv"))}
+
+
+def _report(sweep_file: Path, out: Path, csvs: list[Path], uri: str | None = None) -> int:
+    store = uri or f"sqlite:///{out.parent / 'no-store' / 'mlflow.db'}"
+    args = ["report", str(sweep_file), "--tracking-uri", store, "--out", str(out), "--diverged-at-cap"]
+    for csv in csvs:
+        args += ["--trials-csv", str(csv)]
+    return main(args)
+
+
+def test_the_report_rebuilt_from_its_trials_csv_alone_is_the_stores(carried, capsys):
+    sweep_file, _, full, root = carried
+    capsys.readouterr()
+    assert _report(sweep_file, root / "rebuilt", [full / "trials.csv"]) == 0
+    assert "reporting the --trials-csv trials only" in capsys.readouterr().out
+    want, got = _csvs(full), _csvs(root / "rebuilt")
+    assert set(want) == set(got) and {"comparison.csv", "performance_vs_m.csv", "value_estimates.csv"} <= set(want)
+    for name in want:
+        assert got[name] == want[name], name
+
+
+def test_parts_in_two_files_in_any_row_order_make_the_whole_report(carried):
+    sweep_file, _, full, root = carried
+    trials = pd.read_csv(full / "trials.csv", dtype=str)
+    shuffled = trials.sample(frac=1.0, random_state=3)  # the order a store returns runs in is not fixed
+    first, second = root / "part-a.csv", root / "part-b.csv"
+    shuffled[shuffled["trial"] == "0"].to_csv(first, index=False)
+    shuffled[shuffled["trial"] != "0"].to_csv(second, index=False)
+    assert _report(sweep_file, root / "parts", [second, first]) == 0
+    assert _csvs(root / "parts") == _csvs(full)
+
+
+def test_a_file_that_repeats_the_store_confirms_it(carried, capsys):
+    sweep_file, uri, full, root = carried
+    assert _report(sweep_file, root / "both", [full / "trials.csv"], uri) == 0
+    # Each trial once, from the store: a carried copy of a stored trial is a check, not a second trial.
+    assert "32 FINISHED trials: 32 from the store, 0 from --trials-csv" in capsys.readouterr().out
+    assert _csvs(root / "both") == _csvs(full)
+
+
+def _edited(full: Path, root: Path, name: str, column: str, value: str, row: int = 0) -> Path:
+    trials = pd.read_csv(full / "trials.csv", dtype=str)
+    trials.loc[row, column] = value
+    path = root / name
+    trials.to_csv(path, index=False)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("column", "value", "says"),
+    [
+        ("seed", "12345", "seed: '12345', where sweep 'carried-test' has"),
+        ("key", "env_id=MountainCar-v0,hashing=standard,m=20,alpha=0.1,trial=9", "is not a trial of sweep"),
+        ("alpha", "0.2", "alpha: 0.2, where sweep 'carried-test' has 0.1"),
+    ],
+)
+def test_a_row_that_is_not_one_of_the_files_trials_is_refused_before_any_work(carried, capsys, column, value, says):
+    sweep_file, _, full, root = carried
+    bad = _edited(full, root, f"bad-{column}.csv", column, value)
+    out = root / f"refused-{column}"
+    assert _report(sweep_file, out, [bad]) == 2
+    err = capsys.readouterr().err
+    assert "--trials-csv" in err and "line 2" in err and says in err
+    assert not out.exists()
+
+
+def test_two_records_of_one_trial_that_differ_are_refused(carried, capsys):
+    sweep_file, uri, full, root = carried
+    trials = pd.read_csv(full / "trials.csv", dtype=str)
+    other = float(trials.loc[5, "final_score"]) - 1.0
+    bad = _edited(full, root, "disagrees.csv", "final_score", repr(other), row=5)
+    assert _report(sweep_file, root / "refused-pair", [full / "trials.csv", bad]) == 2
+    assert "different final_score" in capsys.readouterr().err
+    assert _report(sweep_file, root / "refused-store", [bad], uri) == 2  # the store's record differs too
+    assert "the store and" in capsys.readouterr().err
+
+
+def test_carried_trials_need_the_sweep_file(carried, capsys):
+    _, uri, full, root = carried
+    args = ["report", "carried-test", "--tracking-uri", uri, "--out", str(root / "by-name")]
+    assert main(args + ["--trials-csv", str(full / "trials.csv")]) == 2
+    assert "give the sweep file" in capsys.readouterr().err
