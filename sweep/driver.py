@@ -43,7 +43,7 @@ import threading
 import time
 import uuid
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any
 
@@ -173,6 +173,9 @@ class Driver:
     :param tracking_wait: how long to wait for a tracking server that is starting (seconds).
     :param only: run only part of the grid, ``["m=100,153", ...]`` (``spec.select_trials``; a bad
         one raises ``SpecError``); counts, the summary and the exit code are then over that part.
+    :param carried: trial keys that are done elsewhere (``sweep run --trials-csv``: FINISHED on another
+        machine, whose report's trials.csv was committed): not run, and not counted in this part.
+    :param trials_csv: the files ``carried`` came from, for the resume command.
 
     The constructor checks the Ray address and waits for a tracking server before anything is
     written, so that an unreachable one fails in seconds with one line.
@@ -188,12 +191,18 @@ class Driver:
         summary_out: IO[str] | None = None,
         tracking_wait: float = SERVER_WAIT_SECONDS,
         only: Sequence[str] = (),
+        carried: Collection[str] = (),
+        trials_csv: Sequence[str] = (),
     ) -> None:
         if max_concurrent is not None and max_concurrent < 1:
             raise ValueError("max_concurrent must be >= 1")
         self.spec = spec
         self.only = tuple(only)
-        self.trials = select_trials(spec, self.only)  # before anything is touched: a bad --only starts nothing
+        self.trials_csv = tuple(trials_csv)
+        # Before anything is touched: a bad --only starts nothing.
+        selected = select_trials(spec, self.only)
+        self.trials = tuple(t for t in selected if t.key not in carried)
+        self.carried = len(selected) - len(self.trials)
         self.uri = tracking_uri
         self.address = address
         self.max_concurrent = max_concurrent
@@ -276,6 +285,7 @@ class Driver:
         self._print(
             f"sweep {spec.name}: {len(self.trials)} trials"
             + (f" (of {len(spec.trials)}; --only {' '.join(self.only)})" if self.only else "")
+            + (f" besides {self.carried} done elsewhere (--trials-csv)" if self.carried else "")
             + f", {st.already_done} already FINISHED, {len(todo)} to run"
             + (f" ({stale} stale runs marked FAILED)" if stale else "")
             + (f" ({lost} FINISHED runs whose artifacts are gone marked FAILED, to run again)" if lost else "")
@@ -807,6 +817,8 @@ class Driver:
             cmd += ["--tracking-wait", f"{self.tracking_wait:g}"]
         for item in self.only if only else ():
             cmd += ["--only", item]
+        for path in self.trials_csv:
+            cmd += ["--trials-csv", path]
         return shlex.join(cmd)
 
     def _summary(self) -> None:

@@ -105,6 +105,15 @@ def add_parser(subparsers) -> None:
         "sweep's name, keys and seeds, so the rest of the grid can run later; e.g. --only m=100,153,235 or "
         "--only trial=0,1",
     )
+    p.add_argument(
+        "--trials-csv",
+        action="append",
+        default=[],
+        metavar="CSV",
+        help="trials done elsewhere: a trials.csv that a report wrote (repeatable), e.g. committed from another "
+        "machine's store; its trials are not run here (each row is checked against this file's trials and "
+        "seeds).  Report them with the store's by giving sweep report the same --trials-csv",
+    )
     p.add_argument("--dry-run", action="store_true", help="validate the file and list its trials; start nothing")
     p.set_defaults(func=main)
 
@@ -118,11 +127,28 @@ def main(args: argparse.Namespace) -> int:
     except SpecError as err:
         print(f"sweep run: {err}", file=sys.stderr)
         return 2
+    carried: set[str] = set()
+    if args.trials_csv:
+        from sweep.report.carried import CarriedError, carried_keys
+
+        try:
+            carried = carried_keys(spec, args.trials_csv)
+        except CarriedError as err:
+            print(f"sweep run: --trials-csv: {err}", file=sys.stderr)
+            return 2
+        selected = len(trials)
+        trials = tuple(t for t in trials if t.key not in carried)
+        print(
+            f"--trials-csv: {selected - len(trials)} of the {selected} selected trials are done elsewhere; not run here"
+        )
+        if not trials:
+            return 0
     if args.dry_run:
         for t in trials:
             print(f"{t.key}  seed={t.config.seed}  hash_seed={t.config.resolved_hash_seed}")
         cells = len(dict.fromkeys(t.cell for t in trials))
         part = f" (of {len(spec.trials)}, selected by --only)" if args.only else ""
+        part += " besides those of --trials-csv" if carried else ""
         print(f"{len(trials)} trials in {cells} cells{part}; sweep (MLflow experiment) {spec.name!r}")
         return 0
 
@@ -147,7 +173,16 @@ def main(args: argparse.Namespace) -> int:
     install_sigterm_handler()  # the driver puts it back after ray.init, which replaces it
     try:
         wait = {} if args.tracking_wait is None else {"tracking_wait": args.tracking_wait}
-        driver = Driver(spec, uri, address=args.address, max_concurrent=args.max_concurrent, only=args.only, **wait)
+        driver = Driver(
+            spec,
+            uri,
+            address=args.address,
+            max_concurrent=args.max_concurrent,
+            only=args.only,
+            carried=carried,
+            trials_csv=args.trials_csv,
+            **wait,
+        )
         stats = driver.run()
     except ConflictError as err:  # also BusyError: another driver is running this sweep
         print(f"sweep run: {args.file}: name: {err}", file=sys.stderr)

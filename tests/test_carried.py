@@ -148,3 +148,49 @@ def test_carried_trials_need_the_sweep_file(carried, capsys):
     args = ["report", "carried-test", "--tracking-uri", uri, "--out", str(root / "by-name")]
     assert main(args + ["--trials-csv", str(full / "trials.csv")]) == 2
     assert "give the sweep file" in capsys.readouterr().err
+
+
+PARTS = """\
+name: carried-parts
+seed: 5
+env: {id: MountainCar-v0, max_episode_steps: 200}
+hashing: [standard, tug_of_war]
+m: 50
+alpha: 0.5
+episodes: 5
+eval_episodes: 2
+trials: 2
+"""
+
+
+def test_a_sweep_split_across_two_stores_reports_as_one(ray_local, tmp_path, capsys, _mlflow_template):
+    """Machine A runs trial 0 of each cell and commits its report; machine B, with a store of its own, runs
+    only the rest (--trials-csv), and B's report with A's file carried in equals A's once A has run it all."""
+    import shutil
+
+    sweep_file = tmp_path / "parts.yaml"
+    sweep_file.write_text(PARTS)
+    stores = {}
+    for machine in ("a", "b"):
+        (tmp_path / machine).mkdir()
+        shutil.copy(_mlflow_template, tmp_path / machine / "mlflow.db")
+        stores[machine] = f"sqlite:///{tmp_path / machine / 'mlflow.db'}"
+    run = ["run", str(sweep_file), "--max-concurrent", "2"]
+    assert main(run + ["--tracking-uri", stores["a"], "--only", "trial=0"]) == 0
+    assert main(["report", str(sweep_file), "--tracking-uri", stores["a"], "--out", str(tmp_path / "a-part")]) == 0
+    committed = tmp_path / "a-part" / "trials.csv"
+    capsys.readouterr()
+
+    assert main(run + ["--tracking-uri", stores["b"], "--trials-csv", str(committed)]) == 0
+    assert "2 of the 4 selected trials are done elsewhere" in capsys.readouterr().out
+    from sweep.tracking import TAG_TRIAL, Tracking
+
+    tr = Tracking(stores["b"])
+    ran_here = tr.trial_runs(tr.experiment_id("carried-parts", create=False))
+    assert sorted(r.data.tags[TAG_TRIAL] for r in ran_here) == ["1", "1"]  # trial 0 was not run again
+    assert _report(sweep_file, tmp_path / "b-report", [committed], stores["b"]) == 0
+
+    assert main(run + ["--tracking-uri", stores["a"]]) == 0  # A runs the rest itself
+    assert _report(sweep_file, tmp_path / "a-report", [], stores["a"]) == 0
+    assert _csvs(tmp_path / "b-report") == _csvs(tmp_path / "a-report")
+    assert len(pd.read_csv(tmp_path / "a-report" / "trials.csv")) == 4

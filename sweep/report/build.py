@@ -196,6 +196,9 @@ def _figure2_outputs(
                 "(--include-incomplete draws them)"
             )
             title = f"{rep.name} ({left_out} incomplete cells left out: fewer than {planned} trials)"
+        if not trials["env_id"].isin(FIGURE2_ENVS).any():  # a sweep part way through: no cell is complete yet
+            rep.notes.append("Figure 2 is not drawn: no cell is complete yet")
+            return
     pooled = pooled_settings(runs, env_ids.isin(FIGURE2_ENVS))
     if pooled:
         rep.notes.append(f"Figure 2 pools runs whose {', '.join(pooled)} differ")

@@ -5,6 +5,7 @@ new machine starts with none.  What every report commits is ``trials.csv``, one 
 trial with its numbers and seeds.  ``carried_runs`` reads such files back as trial runs, in the shape
 ``mlflow.search_runs`` gives, so that ``sweep report FILE --trials-csv CSV`` reports the trials of the
 store and of the files together: the parts of a sweep run on different machines make one report.
+``sweep run FILE --trials-csv CSV`` leaves the same trials out (``carried_keys``), as done elsewhere.
 
 A row is taken only if it is one of the sweep file's own trials: its key is in the file's plan, and its
 cell, trial index, grid values and both seeds are the ones the file derives for that key.  Its other
@@ -30,7 +31,7 @@ from sweep.report.summary import METRICS, VALUE_METRICS
 from sweep.spec import SweepSpec
 from sweep.tracking import TAG_CELL, TAG_KEY, TAG_ROLE, TAG_TRIAL, TrackingError, trial_params
 
-__all__ = ["CARRIED", "CarriedError", "carried_runs", "merge_runs"]
+__all__ = ["CARRIED", "CarriedError", "carried_keys", "carried_runs", "merge_runs"]
 
 CARRIED = "carried"
 """The ``run_id`` prefix of a carried row (``carried:FILE:LINE``): it has no run in any store."""
@@ -62,6 +63,13 @@ def carried_runs(spec: SweepSpec, paths: Sequence[str | Path]) -> pd.DataFrame:
                 continue
             rows[key], where[key] = run, at
     return pd.DataFrame(list(rows.values()))
+
+
+def carried_keys(spec: SweepSpec, paths: Sequence[str | Path]) -> set[str]:
+    """The keys of the trials ``paths`` carry (checked as ``carried_runs`` checks them): ``sweep run
+    --trials-csv`` leaves these out, as done elsewhere."""
+    runs = carried_runs(spec, paths)
+    return set(runs[f"tags.{TAG_KEY}"]) if not runs.empty else set()
 
 
 def merge_runs(store: pd.DataFrame, carried: pd.DataFrame) -> pd.DataFrame:

@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# The long runs of docs/reproduction.md (issues 20 and 21), in parts that fit one sitting, in one order.
+#
+#   setsid nohup sweeps/long_runs.sh WAIT_PID SHA FIRST > /work/stores/long_runs.nohup 2>&1 < /dev/null &
+#
+# WAIT_PID: a sweep already running on the cores (0 for none); SHA: the frozen code every trial runs on
+# (queue.sh); FIRST: the first part of PLAN to run, counting from 0 (the parts before it are in the committed
+# trials.csv files).  After each part the cumulative report of its sweep file goes to /work/stores/reports/NAME,
+# with the committed docs/figures/NAME/trials.csv carried in (sweep report --trials-csv), so that a store lost
+# with its machine costs at most the part that was running.  Commit that folder as each part finishes.
+# Rerunning resumes: exactly once per trial, and a part already in the store or in the committed trials.csv
+# is a no-op.  SHA must know sweep run --trials-csv (50e4691 or later).
+#
+# The order interleaves Figure 2 run (a) with the Atari alpha sweep, one training game a part, so that the
+# paper's main experiment is not pushed back by two days of Mountain Car.  Run (a) goes in parts of 5 trials
+# per cell (a part is a complete 5-trial Figure 2); the Atari sweeps go a game a part (a game's learning
+# curves need all of its trials in one store).
+wait_pid=$1; sha=$2; first=${3:-0}
+here=$(cd "$(dirname "$0")" && pwd); repo=$(dirname "$here")
+MC=sweeps/mountain_car_paper_replacing.yaml
+ACRO=sweeps/acrobot_book_paper_replacing.yaml
+ALPHA=sweeps/atari_alpha_sweep.yaml
+ALPHA_PART="--only alpha=0.01,0.05,0.2,0.5,1.0 --only trial=0,1"  # the trim of docs/reproduction.md
+COMPARE=sweeps/atari_training_comparison.yaml
+GAMES=(Freeway Seaquest SpaceInvaders Asterix BeamRider)
+trials() { seq -s, $((5 * $1)) $((5 * $1 + 4)); }  # part K of a 100-trial file: trials 5K..5K+4
+
+PLAN=()
+for i in 0 1 2 3 4; do
+  PLAN+=("$MC --only trial=$(trials $i)")
+  PLAN+=("$ALPHA $ALPHA_PART --only env_id=ALE/${GAMES[$i]}-v5")
+done
+for i in 0 1 2 3 4; do
+  PLAN+=("$MC --only trial=$(trials $((i + 5)))")
+  PLAN+=("$COMPARE --only env_id=ALE/${GAMES[$i]}-v5")
+done
+for i in $(seq 10 19); do PLAN+=("$MC --only trial=$(trials "$i")"); done
+for i in $(seq 0 19); do PLAN+=("$ACRO --only m=100,153,235 --only trial=$(trials "$i")"); done
+for i in $(seq 0 19); do PLAN+=("sweeps/mountain_car_paper_action_bias.yaml --only trial=$(trials "$i")"); done
+
+if [ "${first}" = "--list" ]; then for k in "${!PLAN[@]}"; do echo "$k ${PLAN[$k]}"; done; exit 0; fi
+# A pid of 0 (or none) means nothing to wait for; kill -0 0 would test our own process group and wait forever.
+if [ "${wait_pid:-0}" -gt 0 ]; then while kill -0 "$wait_pid" 2>/dev/null; do sleep 20; done; fi
+mkdir -p /work/stores/reports
+for k in $(seq "$first" $((${#PLAN[@]} - 1))); do
+  read -r -a job <<< "${PLAN[$k]}"
+  name=$(basename "${job[0]}" .yaml)
+  # The trials committed from other machines are neither run again (sweep run) nor left out (sweep report).
+  carried=()
+  [ -f "$repo/docs/figures/$name/trials.csv" ] && carried=(--trials-csv "$repo/docs/figures/$name/trials.csv")
+  "$here/queue.sh" "$sha" "${job[@]}" "${carried[@]}"
+  # The report runs on the checkout's code: it reads results, which the frozen code made.
+  (cd "$repo" && nice -n 15 python -m sweep.cli report "${job[0]}" --tracking-uri sqlite:////work/stores/mlflow.db \
+    --out "/work/stores/reports/$name" --diverged-at-cap --include-incomplete "${carried[@]}") \
+    > "/work/stores/reports/$name.log" 2>&1
+  echo "$(date -u +%FT%TZ) part $k done and reported (rc=$?): ${PLAN[$k]}" >> /work/stores/queue.log
+done
