@@ -163,34 +163,52 @@ trials: 2
 """
 
 
-def test_a_sweep_split_across_two_stores_reports_as_one(ray_local, tmp_path, capsys, _mlflow_template):
-    """Machine A runs trial 0 of each cell and commits its report; machine B, with a store of its own, runs
-    only the rest (--trials-csv), and B's report with A's file carried in equals A's once A has run it all."""
-    import shutil
-
+def test_a_second_machine_runs_only_what_the_committed_file_does_not_hold(
+    ray_local, make_sweep_store, tmp_path, capsys
+):
+    """Machine A's store (planted) holds trial 0 of each cell and its report is committed; machine B, with a
+    store of its own, runs only trial 1 (--trials-csv), and B's report carries A's trials in."""
+    uri_a, tr_a, spec, exp, parent = make_sweep_store("carried-machine-a", PARTS)
+    rng = np.random.default_rng(2)
+    for t in (t for t in spec.trials if t.index == 0):
+        ev = -rng.integers(100, 200, t.config.eval_episodes).astype(np.float64)
+        result = TrialResult(
+            config=t.config,
+            outcome="completed",
+            episode_returns=-rng.integers(100, 200, t.config.episodes).astype(np.float64),
+            episode_lengths=np.full(t.config.episodes, 150, dtype=np.int64),
+            eval_returns=ev,
+            eval_lengths=(-ev).astype(np.int64),
+            steps=150 * t.config.episodes,
+            seconds=1.0,
+            path="compiled",
+            n_features=810,
+        )
+        run_id = tr_a.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
+        tr_a.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind)
     sweep_file = tmp_path / "parts.yaml"
     sweep_file.write_text(PARTS)
-    stores = {}
-    for machine in ("a", "b"):
-        (tmp_path / machine).mkdir()
-        shutil.copy(_mlflow_template, tmp_path / machine / "mlflow.db")
-        stores[machine] = f"sqlite:///{tmp_path / machine / 'mlflow.db'}"
-    run = ["run", str(sweep_file), "--max-concurrent", "2"]
-    assert main(run + ["--tracking-uri", stores["a"], "--only", "trial=0"]) == 0
-    assert main(["report", str(sweep_file), "--tracking-uri", stores["a"], "--out", str(tmp_path / "a-part")]) == 0
-    committed = tmp_path / "a-part" / "trials.csv"
+    assert main(["report", str(sweep_file), "--tracking-uri", uri_a, "--out", str(tmp_path / "a")]) == 0
+    committed = tmp_path / "a" / "trials.csv"
     capsys.readouterr()
 
-    assert main(run + ["--tracking-uri", stores["b"], "--trials-csv", str(committed)]) == 0
-    assert "2 of the 4 selected trials are done elsewhere" in capsys.readouterr().out
+    uri_b = f"sqlite:///{tmp_path / 'b' / 'mlflow.db'}"
+    (tmp_path / "b").mkdir()
+    run = ["run", str(sweep_file), "--tracking-uri", uri_b, "--trials-csv", str(committed)]
+    assert main(run + ["--dry-run"]) == 0
+    listed = capsys.readouterr().out
+    assert "2 of the 4 selected trials are done elsewhere" in listed and "trial=0 " not in listed
+    assert main(run) == 0
     from sweep.tracking import TAG_TRIAL, Tracking
 
-    tr = Tracking(stores["b"])
-    ran_here = tr.trial_runs(tr.experiment_id("carried-parts", create=False))
+    tr_b = Tracking(uri_b)
+    ran_here = tr_b.trial_runs(tr_b.experiment_id("carried-parts", create=False))
     assert sorted(r.data.tags[TAG_TRIAL] for r in ran_here) == ["1", "1"]  # trial 0 was not run again
-    assert _report(sweep_file, tmp_path / "b-report", [committed], stores["b"]) == 0
+    assert main(run) == 0  # everything is done: nothing runs, nothing is written twice
+    assert len(tr_b.trial_runs(tr_b.experiment_id("carried-parts", create=False))) == 2
 
-    assert main(run + ["--tracking-uri", stores["a"]]) == 0  # A runs the rest itself
-    assert _report(sweep_file, tmp_path / "a-report", [], stores["a"]) == 0
-    assert _csvs(tmp_path / "b-report") == _csvs(tmp_path / "a-report")
-    assert len(pd.read_csv(tmp_path / "a-report" / "trials.csv")) == 4
+    assert _report(sweep_file, tmp_path / "b-report", [committed], uri_b) == 0
+    assert "4 FINISHED trials: 2 from the store, 2 from --trials-csv" in capsys.readouterr().out
+    both = pd.read_csv(tmp_path / "b-report" / "trials.csv", dtype=str).set_index("key")
+    mine = pd.read_csv(committed, dtype=str).set_index("key")
+    pd.testing.assert_frame_equal(both.loc[mine.index], mine)  # A's trials exactly as committed
