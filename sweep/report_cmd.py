@@ -121,12 +121,14 @@ def main(args: argparse.Namespace) -> int:
         return 2
     uri = tracking_uri_or_fail(args.tracking_uri)
     db = sqlite_path(uri)
-    carried = None
+    carried = curves = None
     if args.trials_csv:
-        from sweep.report.carried import CarriedError, carried_runs
+        from sweep.report.carried import CarriedError, carried_curves, carried_runs
+        from sweep.tracking import TAG_KEY
 
         try:
             carried = carried_runs(spec, args.trials_csv)
+            curves = carried_curves(args.trials_csv, set(carried[f"tags.{TAG_KEY}"]) if not carried.empty else set())
         except CarriedError as err:
             print(f"sweep report: --trials-csv: {err}", file=sys.stderr)
             return 2
@@ -150,6 +152,7 @@ def main(args: argparse.Namespace) -> int:
                 random_episodes=RANDOM_EPISODES if args.random_episodes is None else args.random_episodes,
                 carried=carried,
                 planned=spec.trials_per_cell if carried is not None else None,
+                carried_curves=curves,
             )
             rep.files, replaced = publish(Path(staging), Path(out), rep.files)
             rep.notes += replaced

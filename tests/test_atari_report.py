@@ -398,3 +398,32 @@ def test_dependent_sign_gets_welch_counts_against_both_methods_and_its_own_colou
             continue
         want = np.array([int(colour[i : i + 2], 16) for i in (1, 3, 5)]) / 255.0
         assert np.all(np.abs(rgb - want) < 1.5 / 255, axis=-1).sum() >= 30, method
+
+
+def test_a_report_rebuilt_from_its_committed_files_carries_the_learning_curves(report, tmp_path, capsys):
+    """trials.csv and curves.csv.gz, as committed from a store that is gone, give the same Atari report."""
+    import shutil
+
+    _, out = report
+    committed = tmp_path / "committed"
+    committed.mkdir()
+    for name in ("trials.csv", "curves.csv.gz"):
+        shutil.copy(out / name, committed / name)
+    sweep_file = tmp_path / "atari.yaml"
+    sweep_file.write_text(SWEEP)
+    args = ["report", str(sweep_file), "--tracking-uri", f"sqlite:///{tmp_path / 'gone' / 'mlflow.db'}"]
+    args += ["--random-episodes", "0", "--trials-csv", str(committed / "trials.csv")]
+    assert main(args + ["--out", str(tmp_path / "rebuilt")]) == 0
+    # Not summary.csv: its failed column counts the store's FAILED runs, which a trials.csv does not hold.
+    for name in ("learning_curves.csv", "normalized_scores.csv", "welch.csv", "score_distribution.csv"):
+        assert (tmp_path / "rebuilt" / name).read_text() == (out / name).read_text(), name
+    episodes = pd.read_csv(out / "curves.csv.gz")
+    assert episodes["key"].nunique() == sum(v is not None for vs in SCORES.values() for v in vs)
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "rebuilt" / "curves.csv.gz"), episodes)
+
+    (committed / "curves.csv.gz").unlink()  # a trials.csv committed without the episodes
+    capsys.readouterr()
+    assert main(args + ["--out", str(tmp_path / "no-curves")]) == 0
+    assert "the Atari learning curves leave out" in capsys.readouterr().out
+    assert not (tmp_path / "no-curves" / "learning_curves.csv").exists()
+    assert (tmp_path / "no-curves" / "welch.csv").read_text() == (out / "welch.csv").read_text()

@@ -18,7 +18,7 @@ from sweep.report.atari import (
     score_distribution,
     welch_counts,
 )
-from sweep.report.carried import CARRIED, merge_runs
+from sweep.report.carried import CARRIED, CURVE_COLUMNS, CURVES_FILE, CarriedError, merge_runs
 from sweep.report.classic import (
     FIGURE2_ENVS,
     figure2_comparison,
@@ -77,6 +77,7 @@ def make_report(
     random_episodes: int = RANDOM_EPISODES,
     carried: pd.DataFrame | None = None,
     planned: int | None = None,
+    carried_curves: pd.DataFrame | None = None,
 ) -> Report:
     """Write the report of sweep ``name`` to ``out_dir`` and log every file on its parent run (``report/``).
 
@@ -107,6 +108,7 @@ def make_report(
     ``carried``: trial runs read from committed trials.csv files (``sweep.report.carried``), reported
     with the store's; the store may then hold none of the sweep (``uri`` None: no store at all).
     ``planned``: the trials per cell, when the caller has the sweep file (else read from the parent run).
+    ``carried_curves``: the episodes of carried Atari trials (``sweep.report.carried.carried_curves``).
     """
     runs, exp = _trial_runs(uri, name, carried)
     table = summarize(runs)
@@ -143,10 +145,7 @@ def make_report(
     atari = trials[trials["env_id"].map(is_atari)]
     if not atari.empty:
         _atari_outputs(rep, runs, env_ids, atari, out)
-        if tracking is not None:
-            _atari_learning(rep, runs, atari, out, tracking, random_episodes)
-        else:
-            rep.notes.append("no store: the Atari learning curves, which read each trial's curve.csv, are not drawn")
+        _atari_learning(rep, runs, atari, out, tracking, random_episodes, carried_curves)
     if rep.parent_run_id is not None:
         for f in files:
             tracking.log_artifact(rep.parent_run_id, str(f), "report")
@@ -154,17 +153,32 @@ def make_report(
 
 
 def _trial_runs(uri: str | None, name: str, carried: pd.DataFrame | None) -> tuple[pd.DataFrame, str | None]:
-    """The store's trial runs of ``name`` with the carried ones merged in (``merge_runs``); with carried
-    runs, a store that holds none of the sweep (or no store, ``uri`` None) is not an error."""
+    """The store's trial runs of ``name`` with the carried ones merged in (``merge_runs``), in the order of
+    their trial keys; with carried runs, a store that holds none of the sweep (or no store, ``uri`` None)
+    is not an error."""
     if carried is None or carried.empty:
-        return load_runs(uri, name)
-    if uri is None:
-        return carried.reset_index(drop=True), None
-    try:
         runs, exp = load_runs(uri, name)
-    except TrackingError:
-        return carried.reset_index(drop=True), None
-    return merge_runs(runs, carried), exp
+    elif uri is None:
+        runs, exp = carried, None
+    else:
+        try:
+            runs, exp = load_runs(uri, name)
+            runs = merge_runs(runs, carried)
+        except TrackingError as err:
+            if isinstance(err, CarriedError):
+                raise
+            runs, exp = carried, None
+    return _in_key_order(runs), exp
+
+
+def _in_key_order(runs: pd.DataFrame) -> pd.DataFrame:
+    """``runs`` sorted by trial key and start time.  A store returns runs in the order they finished, which
+    parallel workers change; a float sum over a group rounds by its order, so a report that did not sort
+    would differ in the last digit from one sitting to the next, or from the same trials carried in."""
+    if runs.empty or f"tags.{TAG_KEY}" not in runs:
+        return runs
+    order = [f"tags.{TAG_KEY}"] + (["start_time"] if "start_time" in runs else [])
+    return runs.sort_values(order, kind="stable").reset_index(drop=True)
 
 
 def _write_csvs(out: Path, frames: dict[str, pd.DataFrame]) -> list[Path]:
@@ -266,40 +280,56 @@ def _atari_outputs(rep: Report, runs: pd.DataFrame, env_ids: pd.Series, atari: p
 
 
 def _atari_learning(
-    rep: Report, runs: pd.DataFrame, atari: pd.DataFrame, out: Path, tracking: Tracking, random_episodes: int
+    rep: Report,
+    runs: pd.DataFrame,
+    atari: pd.DataFrame,
+    out: Path,
+    tracking: Tracking | None,
+    random_episodes: int,
+    carried_curves: pd.DataFrame | None,
 ) -> None:
-    """The learning curves and the test against random play, at every alpha, from each trial's curve.csv."""
+    """The learning curves and the test against random play, at every alpha, from each trial's episodes:
+    its curve.csv in the store, or, for a trial carried from a trials.csv, the curves.csv.gz beside it.
+    Writes curves.csv.gz (every episode of every trial drawn) so that a later report can carry them."""
     from trials.baselines import random_agent_atari
 
     fin = runs[(runs["status"] == "FINISHED") & runs["params.env_id"].astype(str).map(is_atari)]
-    carried = fin["run_id"].astype(str).str.startswith(CARRIED + ":")
-    if carried.any():
+    is_carried = fin["run_id"].astype(str).str.startswith(CARRIED + ":")
+    have = set() if carried_curves is None or carried_curves.empty else set(carried_curves["key"])
+    lacking = set(fin.loc[is_carried, f"tags.{TAG_KEY}"]) - have
+    if lacking:
         rep.notes.append(
-            f"the Atari learning curves leave out the {int(carried.sum())} trials from --trials-csv (no curve.csv)"
+            f"the Atari learning curves leave out {len(lacking)} trials from --trials-csv (no curves.csv.gz)"
         )
-        fin = fin[~carried]
-        atari = atari[atari["key"].isin(set(fin[f"tags.{TAG_KEY}"]))]
-        if atari.empty:
-            return
+        atari = atari[~atari["key"].isin(lacking)]
+        fin = fin[~fin[f"tags.{TAG_KEY}"].isin(lacking)]
+    if atari.empty:
+        return
     run_of = dict(zip(fin[f"tags.{TAG_KEY}"], fin["run_id"], strict=True))
     frames_of = pd.to_numeric(fin.get("params.max_frames", pd.Series(dtype=object)), errors="coerce")
     protocols = set(fin.get("params.protocol", pd.Series(["paper"])).fillna("paper").astype(str))
     if len(protocols) > 1:
         rep.notes.append(f"the Atari learning curves pool runs of protocols {', '.join(sorted(protocols))}")
     protocol = sorted(protocols)[0]
+    by_key = dict(tuple(carried_curves.groupby("key"))) if have else {}
+
+    def episodes(key: str) -> pd.DataFrame:
+        if run_of[key].startswith(CARRIED + ":"):
+            return by_key[key][list(CURVE_COLUMNS)].reset_index(drop=True)
+        return pd.DataFrame(tracking.read_curve(run_of[key])).assign(key=key)[list(CURVE_COLUMNS)]
+
     parts = [
-        pd.DataFrame(tracking.read_curve(run_of[t.key])).assign(
-            key=t.key, env_id=t.env_id, game=game_name(t.env_id), hashing=t.hashing, m=t.m, alpha=t.alpha
-        )
+        episodes(t.key).assign(env_id=t.env_id, game=game_name(t.env_id), hashing=t.hashing, m=t.m, alpha=t.alpha)
         for t in atari.itertuples(index=False)
     ]
-    curves = episode_frames(pd.concat(parts, ignore_index=True), protocol)
+    raw = pd.concat(parts, ignore_index=True)
+    curves = episode_frames(raw, protocol)
     max_frames = float(frames_of.max()) if frames_of.notna().any() else float(curves["frames"].max())
     random_scores = {
         env_id: random_agent_atari(env_id, random_episodes, protocol)[0] for env_id in sorted(atari["env_id"].unique())
     } if random_episodes > 0 else {}  # fmt: skip
     rep.learning = learning_curves(curves, max_frames)
-    files = {"learning_curves.csv": rep.learning}
+    files = {"learning_curves.csv": rep.learning, CURVES_FILE: raw[list(CURVE_COLUMNS)].sort_values(["key", "episode"])}
     if random_scores:
         rep.against_random = learning_vs_random(curves, random_scores)
         files["learning_vs_random.csv"] = rep.against_random

@@ -14,9 +14,9 @@ numbers, so that a part run again elsewhere confirms the first run instead of si
 The same code and seeds give the same numbers to the last bit (the reference trials test this), so the
 comparison is exact.
 
-Carried rows have no artifacts: they feed every analysis that reads per-trial numbers (Figure 2 and
-its readings, the summary, the final-score figure, the Welch counts), not those that read a trial's
-``curve.csv`` (the Atari learning curves), which leave them out with a note.
+Carried rows have no artifacts.  The Atari learning curves, which read every episode of a trial, take
+a carried trial's episodes from ``curves.csv.gz`` beside its trials.csv (which the report writes for Atari
+runs), and leave out, with a note, a carried trial that has none there.
 """
 
 from __future__ import annotations
@@ -31,10 +31,15 @@ from sweep.report.summary import METRICS, VALUE_METRICS
 from sweep.spec import SweepSpec
 from sweep.tracking import TAG_CELL, TAG_KEY, TAG_ROLE, TAG_TRIAL, TrackingError, trial_params
 
-__all__ = ["CARRIED", "CarriedError", "carried_keys", "carried_runs", "merge_runs"]
+__all__ = ["CARRIED", "CURVES_FILE", "CarriedError", "carried_curves", "carried_keys", "carried_runs", "merge_runs"]
 
 CARRIED = "carried"
 """The ``run_id`` prefix of a carried row (``carried:FILE:LINE``): it has no run in any store."""
+
+CURVES_FILE = "curves.csv.gz"
+"""Every episode of the Atari trials a report drew (``CURVE_COLUMNS``), beside its trials.csv."""
+
+CURVE_COLUMNS = ("key", "episode", "return", "length")
 
 _NUMBERS = ("steps", *METRICS, *VALUE_METRICS)
 """The per-trial numbers ``trial_values`` reads from a run's metrics, as trials.csv names them."""
@@ -70,6 +75,31 @@ def carried_keys(spec: SweepSpec, paths: Sequence[str | Path]) -> set[str]:
     --trials-csv`` leaves these out, as done elsewhere."""
     runs = carried_runs(spec, paths)
     return set(runs[f"tags.{TAG_KEY}"]) if not runs.empty else set()
+
+
+def carried_curves(paths: Sequence[str | Path], keys: set[str]) -> pd.DataFrame:
+    """The episodes of the trials ``keys`` from the ``CURVES_FILE`` beside each of ``paths`` (where there is
+    one); a trial whose episodes two files both hold must have the same ones (``CarriedError``)."""
+    found: dict[str, pd.DataFrame] = {}
+    where: dict[str, Path] = {}
+    for path in paths:
+        file = Path(path).with_name(CURVES_FILE)
+        if not file.is_file():
+            continue
+        try:
+            frame = pd.read_csv(file, dtype={"key": str})
+        except (OSError, ValueError) as err:
+            raise CarriedError(f"{file}: cannot be read ({err})") from None
+        if list(frame.columns) != list(CURVE_COLUMNS):
+            raise CarriedError(f"{file}: expected the columns {', '.join(CURVE_COLUMNS)}")
+        for key, episodes in frame[frame["key"].isin(keys)].groupby("key"):
+            episodes = episodes.sort_values("episode").reset_index(drop=True)
+            if key in found and not found[key].equals(episodes):
+                raise CarriedError(f"trial {key} has different episodes in {where[key]} and {file}")
+            found[key], where[key] = episodes, file
+    if not found:
+        return pd.DataFrame(columns=list(CURVE_COLUMNS))
+    return pd.concat(found.values(), ignore_index=True)
 
 
 def merge_runs(store: pd.DataFrame, carried: pd.DataFrame) -> pd.DataFrame:
