@@ -94,6 +94,7 @@ UNIT_SECONDS = 2.0
 
 _POLL_SECONDS = 0.5
 _STOP_WAIT_SECONDS = 60.0  # how long a stop waits for killed workers to be gone
+_EXIT_GRACE_SECONDS = 2.0  # how long after Ray reports a killed worker dead its process may take to exit
 _STARTUP_FAILURES = 3  # per slot, before the driver gives up on starting workers
 
 
@@ -656,12 +657,32 @@ class Driver:
         # A worker whose process is gone from this host opens nothing more, so it is not waited for: on
         # a SIGTERM to the whole process group (Slurm, kill -- -PGID) Ray itself is going down and took
         # about 10 s to report actors that had died with it.
+        # A ref also resolves a moment before its actor's process has exited: Ray marks the actor dead first.
+        # In that moment the process can still open a trial run (seen with three test processes on two
+        # cores: a RUNNING run with no params), so a worker on this host whose ref resolved is given up to
+        # _EXIT_GRACE_SECONDS more for its process to go.  Not longer: on a SIGTERM to the whole process
+        # group the workers hang on the dead GCS, and Ray ends this driver 60 s after its GCS went.
+        here = socket.gethostname()
+        local = {r: (info["host"], info["pid"]) for r, info in pending.items() if info and info["host"] == here}
+        resolved: dict[Any, float] = {}
+
+        def stopped(r: Any, now: float) -> bool:
+            if r in local and gone_here(*local[r]):
+                return True
+            return r in resolved and (r not in local or now - resolved[r] > _EXIT_GRACE_SECONDS)
+
         late = list(pending)
         deadline = time.monotonic() + _STOP_WAIT_SECONDS
         try:
             while late and time.monotonic() < deadline:
-                _, late = ray.wait(late, num_returns=len(late), timeout=0.25)
-                late = [r for r in late if not (pending[r] and gone_here(pending[r]["host"], pending[r]["pid"]))]
+                ready, _ = ray.wait(late, num_returns=len(late), timeout=0.25)
+                now = time.monotonic()
+                for r in ready:
+                    resolved.setdefault(r, now)
+                all_resolved = len(ready) == len(late)  # then ray.wait returned at once, and will again
+                late = [r for r in late if not stopped(r, now)]
+                if late and all_resolved:
+                    time.sleep(0.05)
         except Exception:
             return
         if late:
