@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from sweep.cli import main
-from trials.config import TrialResult
+from tests.planted import figure2_result
 
 SWEEP = """\
 name: carried-test
@@ -38,21 +38,9 @@ def carried(make_sweep_store, tmp_path_factory):
         c = t.config
         diverged = c.alpha == 0.5 and t.index == 3
         steps = float(rng.integers(150, 4000))
-        ev = np.zeros(0) if diverged else np.full(c.eval_episodes, -steps)
-        result = TrialResult(
-            config=c,
-            outcome="diverged" if diverged else "completed",
-            episode_returns=-rng.integers(100, 5000, c.episodes).astype(np.float64),
-            episode_lengths=np.full(c.episodes, 500, dtype=np.int64),
-            eval_returns=ev,
-            eval_lengths=(-ev).astype(np.int64),
-            steps=500 * c.episodes,
-            seconds=1.0,
-            path="compiled",
-            n_features=810,
-            diverged_episode=c.episodes if diverged else None,
-            extra={"q_min": -steps * rng.uniform(0.5, 2), "q_max": 0.0, "q_abs_max": steps, "q_start": -steps},
-        )
+        returns = -rng.integers(100, 5000, c.episodes).astype(np.float64)
+        q = {"q_min": -steps * rng.uniform(0.5, 2), "q_max": 0.0, "q_abs_max": steps, "q_start": -steps}
+        result = figure2_result(c, None if diverged else steps, returns, extra=q)
         run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
         tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind)
     tr.end_parent(parent, "FINISHED", {})
@@ -171,19 +159,8 @@ def test_a_second_machine_runs_only_what_the_committed_file_does_not_hold(
     uri_a, tr_a, spec, exp, parent = make_sweep_store("carried-machine-a", PARTS)
     rng = np.random.default_rng(2)
     for t in (t for t in spec.trials if t.index == 0):
-        ev = -rng.integers(100, 200, t.config.eval_episodes).astype(np.float64)
-        result = TrialResult(
-            config=t.config,
-            outcome="completed",
-            episode_returns=-rng.integers(100, 200, t.config.episodes).astype(np.float64),
-            episode_lengths=np.full(t.config.episodes, 150, dtype=np.int64),
-            eval_returns=ev,
-            eval_lengths=(-ev).astype(np.int64),
-            steps=150 * t.config.episodes,
-            seconds=1.0,
-            path="compiled",
-            n_features=810,
-        )
+        returns = -rng.integers(100, 200, t.config.episodes).astype(np.float64)
+        result = figure2_result(t.config, float(rng.integers(100, 200)), returns, length=150)
         run_id = tr_a.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
         tr_a.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind)
     sweep_file = tmp_path / "parts.yaml"

@@ -13,6 +13,7 @@ from sweep.cli import main
 from sweep.report.build import make_report
 from sweep.report.summary import best_alpha
 from sweep.tracking import TAG_KEY, Tracking
+from tests.planted import figure2_result
 from trials.config import TrialResult
 
 SWEEP = """\
@@ -236,20 +237,7 @@ def fig2_store(make_sweep_store):
         c = t.config
         diverged = (c.env_id, c.hashing, c.m, c.alpha, t.index) in _DIVERGED
         steps = None if diverged else _eval_steps(t, rng)
-        ev = np.zeros(0) if diverged else np.full(c.eval_episodes, -float(steps))
-        result = TrialResult(
-            config=c,
-            outcome="diverged" if diverged else "completed",
-            episode_returns=np.full(c.episodes, -500.0),
-            episode_lengths=np.full(c.episodes, 500, dtype=np.int64),
-            eval_returns=ev,
-            eval_lengths=(-ev).astype(np.int64),
-            steps=500 * c.episodes,
-            seconds=1.0,
-            path="compiled",
-            n_features=810,
-            diverged_episode=c.episodes if diverged else None,
-        )
+        result = figure2_result(c, steps)
         run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
         tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind)
         planted.setdefault((c.env_id, c.hashing, c.m, c.alpha), []).append((t.index, steps, diverged))

@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 
 from sweep.report.build import make_report
+from tests.planted import figure2_result
 from trials.config import TrialResult
 
 SWEEP = """\
@@ -51,20 +52,7 @@ def planted_report(make_sweep_store, tmp_path_factory):
     for t in spec.trials:
         c = t.config
         p = _plant(c, t.index)
-        ev = np.full(c.eval_episodes, -p["steps"])
-        result = TrialResult(
-            config=c,
-            outcome="completed",
-            episode_returns=np.full(c.episodes, -500.0),
-            episode_lengths=np.full(c.episodes, 500, dtype=np.int64),
-            eval_returns=ev,
-            eval_lengths=(-ev).astype(np.int64),
-            steps=500 * c.episodes,
-            seconds=1.0,
-            path="compiled",
-            n_features=810,
-            extra={k: p[k] for k in ("q_min", "q_max", "q_abs_max", "q_start")},
-        )
+        result = figure2_result(c, p["steps"], extra={k: p[k] for k in ("q_min", "q_max", "q_abs_max", "q_start")})
         run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
         tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind)
         planted.append(dict(hashing=c.hashing, m=c.m, alpha=c.alpha, trial=t.index, **p))
