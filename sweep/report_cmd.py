@@ -123,12 +123,11 @@ def main(args: argparse.Namespace) -> int:
     db = sqlite_path(uri)
     carried = curves = None
     if args.trials_csv:
-        from sweep.report.carried import CarriedError, carried_curves, carried_runs
-        from sweep.tracking import TAG_KEY
+        from sweep.report.carried import CarriedError, carried_curves, carried_runs, trial_keys
 
         try:
             carried = carried_runs(spec, args.trials_csv)
-            curves = carried_curves(args.trials_csv, set(carried[f"tags.{TAG_KEY}"]) if not carried.empty else set())
+            curves = carried_curves(args.trials_csv, trial_keys(carried))
         except CarriedError as err:
             print(f"sweep report: --trials-csv: {err}", file=sys.stderr)
             return 2

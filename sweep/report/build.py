@@ -18,7 +18,7 @@ from sweep.report.atari import (
     score_distribution,
     welch_counts,
 )
-from sweep.report.carried import CARRIED, CURVE_COLUMNS, CURVES_FILE, CarriedError, merge_runs
+from sweep.report.carried import CURVE_COLUMNS, CURVES_FILE, CarriedError, is_carried, merge_runs
 from sweep.report.classic import (
     FIGURE2_ENVS,
     figure2_comparison,
@@ -134,7 +134,7 @@ def make_report(
     tracking = Tracking(uri) if uri is not None else None
     rep.parent_run_id = tracking.find_parent(exp) if tracking is not None and exp is not None else None
     if carried is not None and not carried.empty:
-        in_store = len(trials) - int(runs["run_id"].astype(str).str.startswith(CARRIED + ":").sum())
+        in_store = len(trials) - int(is_carried(runs[runs["status"] == "FINISHED"]).sum())
         rep.notes.append(
             f"{len(trials)} FINISHED trials: {in_store} from the store, {len(trials) - in_store} from --trials-csv"
         )
@@ -164,9 +164,9 @@ def _trial_runs(uri: str | None, name: str, carried: pd.DataFrame | None) -> tup
         try:
             runs, exp = load_runs(uri, name)
             runs = merge_runs(runs, carried)
-        except TrackingError as err:
-            if isinstance(err, CarriedError):
-                raise
+        except CarriedError:
+            raise  # the files disagree with the store: not a store without the sweep
+        except TrackingError:
             runs, exp = carried, None
     return _in_key_order(runs), exp
 
@@ -294,9 +294,9 @@ def _atari_learning(
     from trials.baselines import random_agent_atari
 
     fin = runs[(runs["status"] == "FINISHED") & runs["params.env_id"].astype(str).map(is_atari)]
-    is_carried = fin["run_id"].astype(str).str.startswith(CARRIED + ":")
+    carried = set(fin.loc[is_carried(fin), f"tags.{TAG_KEY}"])
     have = set() if carried_curves is None or carried_curves.empty else set(carried_curves["key"])
-    lacking = set(fin.loc[is_carried, f"tags.{TAG_KEY}"]) - have
+    lacking = carried - have
     if lacking:
         rep.notes.append(
             f"the Atari learning curves leave out {len(lacking)} trials from --trials-csv (no curves.csv.gz)"
@@ -314,7 +314,7 @@ def _atari_learning(
     by_key = dict(tuple(carried_curves.groupby("key"))) if have else {}
 
     def episodes(key: str) -> pd.DataFrame:
-        if run_of[key].startswith(CARRIED + ":"):
+        if key in carried:
             return by_key[key][list(CURVE_COLUMNS)].reset_index(drop=True)
         return pd.DataFrame(tracking.read_curve(run_of[key])).assign(key=key)[list(CURVE_COLUMNS)]
 

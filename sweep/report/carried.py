@@ -31,7 +31,17 @@ from sweep.report.summary import METRICS, VALUE_METRICS
 from sweep.spec import SweepSpec
 from sweep.tracking import TAG_CELL, TAG_KEY, TAG_ROLE, TAG_TRIAL, TrackingError, trial_params
 
-__all__ = ["CARRIED", "CURVES_FILE", "CarriedError", "carried_curves", "carried_keys", "carried_runs", "merge_runs"]
+__all__ = [
+    "CARRIED",
+    "CURVES_FILE",
+    "CarriedError",
+    "carried_curves",
+    "carried_keys",
+    "carried_runs",
+    "is_carried",
+    "merge_runs",
+    "trial_keys",
+]
 
 CARRIED = "carried"
 """The ``run_id`` prefix of a carried row (``carried:FILE:LINE``): it has no run in any store."""
@@ -73,8 +83,17 @@ def carried_runs(spec: SweepSpec, paths: Sequence[str | Path]) -> pd.DataFrame:
 def carried_keys(spec: SweepSpec, paths: Sequence[str | Path]) -> set[str]:
     """The keys of the trials ``paths`` carry (checked as ``carried_runs`` checks them): ``sweep run
     --trials-csv`` leaves these out, as done elsewhere."""
-    runs = carried_runs(spec, paths)
+    return trial_keys(carried_runs(spec, paths))
+
+
+def trial_keys(runs: pd.DataFrame) -> set[str]:
+    """The trial keys of ``runs`` (the shape ``mlflow.search_runs`` gives)."""
     return set(runs[f"tags.{TAG_KEY}"]) if not runs.empty else set()
+
+
+def is_carried(runs: pd.DataFrame) -> pd.Series:
+    """Which of ``runs`` came from a trials.csv (``carried_runs``), not from a store."""
+    return runs["run_id"].astype(str).str.startswith(CARRIED + ":")
 
 
 def carried_curves(paths: Sequence[str | Path], keys: set[str]) -> pd.DataFrame:
