@@ -64,7 +64,13 @@ from sweep.claims import (
     store_identity,
 )
 from sweep.console import Console, Live, progress_line, summary_text
-from sweep.probes import SERVER_WAIT_SECONDS, check_ray_address, embedded_ray_options, wait_for_tracking_server
+from sweep.probes import (
+    SERVER_WAIT_SECONDS,
+    any_free_agent_port,
+    check_ray_address,
+    embedded_ray_options,
+    wait_for_tracking_server,
+)
 from sweep.processes import STOP_SIGNALS, driver_alive_here, gone_here, is_interrupt, process_identity
 from sweep.spec import SweepSpec, Trial, select_trials
 from sweep.tracking import (
@@ -427,6 +433,7 @@ class Driver:
                 if self._ray_address:
                     ray.init(address=self._ray_address)
                 else:
+                    any_free_agent_port()
                     ray.init(**embedded_ray_options())
             finally:
                 # ray.init installs its own SIGTERM handler (sys.exit(15)), and Ray's C++ core one that

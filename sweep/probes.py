@@ -24,6 +24,7 @@ __all__ = [
     "check_ray_address",
     "wait_for_tracking_server",
     "embedded_ray_options",
+    "any_free_agent_port",
 ]
 
 SERVER_WAIT_SECONDS = 120.0
@@ -124,3 +125,30 @@ def embedded_ray_options() -> dict[str, Any]:
     stale ``ray_current_cluster`` file (which made ``ray.init()`` retry a dead head for minutes).
     """
     return {"address": "local", "include_dashboard": False}
+
+
+AGENT_PORT = "dashboard_agent_listen_port"
+
+
+def any_free_agent_port() -> bool:
+    """Let the next local Ray's dashboard agent take any free port, instead of the fixed 52365.
+
+    Every Ray that ``ray.init`` starts asks for 52365. Where another Ray on the machine holds it (a second
+    sweep, a head from ``ray start``, the test suite's own), the agent retried the bind for 3.4 s, which
+    ``ray.init`` waited out, and then ran without its HTTP server. ``ray start`` takes
+    ``--dashboard-agent-listen-port 0``; ``ray.init`` has no such parameter, so the default of Ray's
+    parameter class is changed instead. Returns False, and changes nothing, on a Ray whose class no longer
+    has that parameter: the Ray then starts as before, only slower.
+    """
+    try:
+        from ray._private.parameter import RayParams
+    except ImportError:
+        return False
+    init = RayParams.__init__
+    names = init.__code__.co_varnames[1 : init.__code__.co_argcount]
+    defaults = list(init.__defaults__ or ())
+    if AGENT_PORT not in names[len(names) - len(defaults) :]:
+        return False
+    defaults[names.index(AGENT_PORT) - (len(names) - len(defaults))] = 0
+    init.__defaults__ = tuple(defaults)
+    return True

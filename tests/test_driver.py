@@ -12,6 +12,7 @@ learner), so each test runs as few drivers as it can, and those of short trials 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import http.server
 import io
@@ -516,13 +517,30 @@ def _start_head(ray_tmp: Path, env: dict[str, str]) -> int:
     return p.pid
 
 
+@contextlib.contextmanager
+def _agent_port_taken() -> Iterator[None]:
+    """Port 52365, which every Ray's dashboard agent asks for, held for the block: by this test if it is
+    free, else by whoever holds it already (the head, another Ray)."""
+    holder = socket.socket()
+    try:
+        holder.bind(("0.0.0.0", 52365))
+        holder.listen()
+    except OSError:
+        pass  # taken already
+    try:
+        yield
+    finally:
+        holder.close()
+
+
 def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_sigterm(
     ray_tmp, tmp_path, _mlflow_template
 ):
     """One test, to start as few Rays as possible (each costs seconds).
 
     1. Beside a live head that ``ray start`` left on the machine, ``sweep run`` starts a Ray of its
-       own; before, it joined the head.
+       own; before, it joined the head.  Its dashboard agent takes a free port at once, though port 52365,
+       which every Ray asks for, is taken; before, the agent retried it for 3.4 s, and ray.init waited.
     2. With that head gone and its address file left behind, it does not hang; before, it retried
        the dead address for minutes.
     3. Its Ray (GCS, raylet, agents, metrics servers, workers) listens on the loopback only.
@@ -539,9 +557,14 @@ def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_si
         logs = Path(os.path.realpath(ray_tmp / "ray" / "session_latest")) / "logs"
         sweep = tmp_path / "live.yaml"
         sweep.write_text(TINY.format(name="beside-a-live-head"))
-        p = subprocess.run(_sweep_cmd(sweep, uri), env=env, cwd=tmp_path, capture_output=True, text=True, timeout=240)
+        with _agent_port_taken():
+            p = subprocess.run(_sweep_cmd(sweep, uri), env=env, cwd=tmp_path, capture_output=True, text=True,
+                               timeout=240)  # fmt: skip
         assert p.returncode == 0, p.stderr
         assert not [f for f in os.listdir(logs) if f.startswith("python-core-driver")], "the sweep joined the head"
+        agents = [a for a in (ray_tmp / "ray").glob("session_2*/logs/dashboard_agent.log") if a.parent != logs]
+        assert len(agents) == 1 and "Dashboard agent http address" in agents[0].read_text(), agents
+        assert "Failed to bind" not in agents[0].read_text()
         address = address_file.read_text()
     finally:
         _kill_session(head)
