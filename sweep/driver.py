@@ -90,6 +90,7 @@ from sweep.tracking import (
     store_damage,
 )
 from sweep.worker import QUIET_URLS, TrialWorker
+from trials.episodes import training_share
 
 __all__ = ["Driver", "SweepStats", "UNIT_SECONDS"]
 
@@ -822,7 +823,14 @@ class Driver:
         running = [s for s in self.slots if s.unit_ref is not None]
         steps = sum(int(s.status.get("unit_steps", 0)) + int(s.status.get("steps", 0)) for s in running)
         frac = sum(
-            s.status.get("episodes", 0) / max(s.status.get("total", 1), 1) for s in running if s.status.get("key")
+            training_share(
+                s.status.get("episodes", 0),
+                s.status.get("total", 1),
+                s.status.get("steps", 0),
+                s.status.get("budget", -1),
+            )  # fmt: skip
+            for s in running
+            if s.status.get("key")
         )
         return Live(len(running), steps, frac)
 

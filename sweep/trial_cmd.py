@@ -10,6 +10,7 @@ import typing
 from typing import Any
 
 from trials.config import SETTINGS, ConfigError, TrialConfig, default_eval_episodes, is_atari, not_applicable, setting
+from trials.episodes import training_share
 
 
 def flag(field_name: str) -> str:
@@ -155,28 +156,35 @@ class _Bar:
         self.last = 0.0
         self.total = 0
         self.steps = 0
+        self.share = 0.0
         # numba loads the learner from its cache; only the first run on a machine compiles it
         self.stream.write("sweep trial: starting (the first run on a machine compiles the learner, ~30 s, once)\n")
         self.stream.flush()
 
-    def __call__(self, done: int, total: int, steps: int) -> None:
+    def __call__(self, done: int, total: int, steps: int, budget: int) -> None:
         now = time.perf_counter()
-        if not self.tty and now - self.last < 5 and done < total:
+        share = training_share(done, total, steps, budget)
+        if not self.tty and now - self.last < 5 and share < 1.0:
             return
         self.last = now
-        self.total, self.steps = total, steps
+        self.total, self.steps, self.share = total, steps, share
         elapsed = now - self.t0
         rate = steps / elapsed if elapsed > 0 else 0.0
-        eta = elapsed * (total - done) / done if done else float("nan")
-        filled = int(30 * done / max(total, 1))
-        line = f"[{'#' * filled}{'.' * (30 - filled)}] {done}/{total} episodes  {rate:,.0f} steps/s  ETA {eta:.0f}s"
+        eta = elapsed * (1.0 - share) / share if share > 0 else float("nan")
+        filled = int(30 * share)
+        of_budget = f" {steps:,}/{budget:,} steps" if budget > 0 else ""
+        line = (
+            f"[{'#' * filled}{'.' * (30 - filled)}] {done}/{total} episodes{of_budget}  {rate:,.0f} steps/s  "
+            f"ETA {eta:.0f}s"
+        )
         self.stream.write(("\r" if self.tty else "") + line + ("" if self.tty else "\n"))
         self.stream.flush()
 
     def close(self, outcome: str, episodes: int) -> None:
         """The last line says how training ended, not an ETA for episodes that will never run."""
         total = max(self.total, episodes)
-        filled = int(30 * episodes / max(total, 1))
+        share = self.share if outcome == "diverged" else 1.0  # trained: to the episodes or the step budget
+        filled = int(30 * share)
         ending = "diverged: learning stopped" if outcome == "diverged" else "trained"
         line = f"[{'#' * filled}{'.' * (30 - filled)}] {episodes}/{total} episodes  {ending}"
         self.stream.write(("\r\033[K" if self.tty else "") + line + "\n")

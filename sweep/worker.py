@@ -62,11 +62,13 @@ class TrialWorker:
     def run_unit(self, unit: list[tuple[Trial, int, bool]]) -> list[TrialRecord]:
         """Run (trial, attempt, check) items in order; ``check`` first looks for a FINISHED run."""
         with self._lock:
-            self._status = {"key": None, "episodes": 0, "total": 0, "steps": 0, "unit_steps": 0, "done": []}
+            self._status = {
+                "key": None, "episodes": 0, "total": 0, "steps": 0, "budget": -1, "unit_steps": 0, "done": [],
+            }  # fmt: skip
         out = []
         for trial, attempt, check in unit:
             with self._lock:
-                self._status.update(key=trial.key, episodes=0, total=trial.config.episodes, steps=0)
+                self._status.update(key=trial.key, episodes=0, total=trial.config.episodes, steps=0, budget=-1)
             t0 = time.perf_counter()
             record = self._run_one(trial, attempt, check)
             record.log_seconds = max(time.perf_counter() - t0 - record.seconds, 0.0)
@@ -77,9 +79,9 @@ class TrialWorker:
                 self._status["done"].append(trial.key)
         return out
 
-    def _progress(self, episodes: int, total: int, steps: int) -> None:
+    def _progress(self, episodes: int, total: int, steps: int, budget: int) -> None:
         with self._lock:
-            self._status.update(episodes=episodes, total=total, steps=steps)
+            self._status.update(episodes=episodes, total=total, steps=steps, budget=budget)
 
     def _run_one(self, trial: Trial, attempt: int, check: bool) -> TrialRecord:
         from trials.trial import run_trial

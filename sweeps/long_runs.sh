@@ -14,7 +14,8 @@
 # The order interleaves Figure 2 run (a) with the Atari alpha sweep, one training game a part, so that the
 # paper's main experiment is not pushed back by two days of Mountain Car.  Run (a) goes in parts of 5 trials
 # per cell (a part is a complete 5-trial Figure 2); the Atari sweeps go a game a part (a game's learning
-# curves need all of its trials in one store).
+# curves need all of its trials in one store).  After Freeway's part come the two parts of the check at
+# 5 times the frames (issue 21: Freeway did not beat random play in 1,000,000 frames).
 wait_pid=$1; sha=$2; first=${3:-0}
 here=$(cd "$(dirname "$0")" && pwd); repo=$(dirname "$here")
 MC=sweeps/mountain_car_paper_replacing.yaml
@@ -25,10 +26,16 @@ COMPARE=sweeps/atari_training_comparison.yaml
 GAMES=(Freeway Seaquest SpaceInvaders Asterix BeamRider)
 trials() { seq -s, $((5 * $1)) $((5 * $1 + 4)); }  # part K of a 100-trial file: trials 5K..5K+4
 
+FIVE=sweeps/atari_five_times_frames.yaml  # issue 21: Freeway, which did not learn in 1M frames, at 5M
+
 PLAN=()
 for i in 0 1 2 3 4; do
   PLAN+=("$MC --only trial=$(trials $i)")
   PLAN+=("$ALPHA $ALPHA_PART --only env_id=ALE/${GAMES[$i]}-v5")
+  if [ "$i" = 0 ]; then
+    PLAN+=("$FIVE --only hashing=standard --only alpha=0.05")
+    PLAN+=("$FIVE --only hashing=tug_of_war --only alpha=0.5")
+  fi
 done
 for i in 0 1 2 3 4; do
   PLAN+=("$MC --only trial=$(trials $((i + 5)))")

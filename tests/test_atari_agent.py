@@ -16,6 +16,7 @@ from envs.avatar import AvatarLocator
 from features import atari as fa
 from features.hashing import Hasher
 from trials.config import ConfigError, TrialConfig
+from trials.episodes import training_share
 from trials.plan import plan_trial
 from trials.trial import run_trial
 
@@ -197,7 +198,12 @@ def test_games_with_taller_screens_run_on_their_top_210_rows(game):
 def test_frame_budget_counts_agent_steps_and_drops_the_cut_episode():
     """max_frames = 2,501 is 501 agent steps of 5 frames (the step that crosses it completes); a Pong
     episode is far longer, so the one cut episode is not recorded."""
-    r = run_trial(_atari("Pong", hashing="tug_of_war", m=1000, alpha=0.5, max_frames=2501))
+    reports = []
+    r = run_trial(_atari("Pong", hashing="tug_of_war", m=1000, alpha=0.5, max_frames=2501),
+                  progress=lambda *report: reports.append(report))  # fmt: skip
     assert r.steps == 501 and r.extra["frames"] == 2505
     assert r.episode_returns.size == 0
     assert r.extra["probe_frames"] > 0
+    # Progress is told the step budget, by which training ended: done in full, though no episode was.
+    assert reports[-1] == (0, 1000, 501, 501)  # (episodes done, planned, agent steps, step budget)
+    assert training_share(*reports[-1]) == 1.0

@@ -78,3 +78,13 @@ def test_the_summary_intervals_stay_within_the_values_range_and_are_the_reports_
     assert row.count(shown) == 2, row  # final_score and eval_return
     assert -5000.0 <= low < mean < high <= -150.0
     assert "±" not in row
+
+
+def test_training_share_is_the_nearer_end_episodes_or_the_step_budget():
+    """Training ends at its episodes or its step budget, whichever comes first; the share is the larger."""
+    from trials.episodes import training_share
+
+    assert training_share(50, 200, 10, -1) == 0.25  # no budget: episodes alone
+    assert training_share(12, 10_000, 150_000, 200_000) == 0.75  # Atari: 1M frames, 10,000 episodes at most
+    assert training_share(100, 200, 10, 1_000) == 0.5
+    assert training_share(3, 3, 500, 400) == 1.0 and training_share(0, 0, 0, -1) == 0.0

@@ -25,10 +25,24 @@ import numpy as np
 
 from trials.config import TrialConfig, TrialResult
 
-__all__ = ["EpisodeEnv", "Progress", "REPORT_SECONDS", "play_episodes", "train_then_evaluate"]
+__all__ = ["EpisodeEnv", "Progress", "REPORT_SECONDS", "play_episodes", "train_then_evaluate", "training_share"]
 
-Progress = Callable[[int, int, int], None]
-"""progress(episodes_done, episodes_planned, agent_steps_so_far)."""
+Progress = Callable[[int, int, int, int], None]
+"""progress(episodes_done, episodes_planned, agent_steps_so_far, step_budget), the budget -1 for none."""
+
+
+def training_share(episodes_done: int, episodes_planned: int, steps: int, step_budget: int) -> float:
+    """How much of training is done, in [0, 1]: of the episodes, or of the step budget where there is one.
+
+    Training ends at whichever comes first, so the larger share is the nearer end. An Atari trial's
+    episodes are a cap it rarely reaches (10,000 against about 120 in 1,000,000 frames); by episodes
+    alone its progress read 1% at the end and the sweep's ETA was 100 times too long.
+    """
+    share = episodes_done / max(episodes_planned, 1)
+    if step_budget > 0:
+        share = max(share, steps / step_budget)
+    return min(share, 1.0)
+
 
 REPORT_SECONDS = 0.5
 """Least wall time between two progress reports (each is one call into the driver's callback)."""
@@ -80,12 +94,12 @@ def play_episodes(
         returns.append(ret)
         lengths.append(t)
         if progress is not None and time.perf_counter() - last_report > REPORT_SECONDS:
-            progress(len(returns), episodes, steps)
+            progress(len(returns), episodes, steps, budget)
             last_report = time.perf_counter()
         if 0 <= budget <= steps:
             break
     if progress is not None:
-        progress(len(returns), episodes, steps)
+        progress(len(returns), episodes, steps, budget)
     return np.asarray(returns, dtype=np.float64), np.asarray(lengths, dtype=np.int64), steps
 
 

@@ -155,7 +155,7 @@ class _Compiled:
             done += ran
             steps += took
             if progress is not None:
-                progress(done, episodes, steps)
+                progress(done, episodes, steps, budget)
             if ran < n or a.diverged or (budget >= 0 and steps >= budget):
                 break
             elapsed = time.perf_counter() - t0
