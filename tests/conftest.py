@@ -41,6 +41,18 @@ def pytest_configure(config: pytest.Config) -> None:
     sys.stderr.write(f"numba's cache warmed in {time.monotonic() - started:.0f} s (tests/warm_cache.py)\n")
 
 
+# Modules whose tests start processes (drivers, Ray workers, heads) and take most of the suite's time. They go
+# first: pytest-xdist's worksteal scheduler gives each worker a contiguous share of the collection and lets an
+# idle worker steal from the end of another's, so the long tests start early and the end of the run is short
+# tests, which both workers share, instead of one worker still running a minute-long test while the other idles.
+RUN_FIRST = ("tests/test_driver.py",)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Order only: every process collects the same items in the same order (xdist compares collections)."""
+    items.sort(key=lambda item: item.nodeid.split("::")[0] not in RUN_FIRST)  # stable: file order otherwise
+
+
 @pytest.fixture(scope="session")
 def _mlflow_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """An empty, fully migrated MLflow database; copying it saves the ~3 s schema set-up per test."""
