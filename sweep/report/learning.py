@@ -118,7 +118,8 @@ def _verdict(t: float, p: float, level: float, than: str) -> str:
 
 
 def plot_learning_curves(table: pd.DataFrame, random_scores: dict[str, np.ndarray], path: Path, name: str) -> Path:
-    """One panel per game: each configuration's curve (colour: method, line style: m), random play dashed."""
+    """One panel per game: each configuration's curve (colour: method, line style: m, marker: alpha), random play
+    dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -127,14 +128,24 @@ def plot_learning_curves(table: pd.DataFrame, random_scores: dict[str, np.ndarra
     games = sorted(table["env_id"].unique(), key=game_name)
     cols = min(len(games), 3)
     rows = -(-len(games) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    n_labels = table.groupby(["hashing", "m", "alpha"]).ngroups + 1  # + random play
+    ncol = min(n_labels, 4)
+    # The legend sits under the panels and is sized in inches, so that one game's panel with 16 curves
+    # (the alpha sweep's first trials) is as wide as its legend and its title, and the legend clears the axis
+    # label: a label such as "tug-of-war m=20000 α=0.01" takes about 2.3 in at 7 pt.
+    legend_height = 0.16 * -(-n_labels // ncol) + 0.15
+    width, height = max(4.2 * cols, 2.3 * ncol), 3.2 * rows + legend_height + 0.4
+    fig, axes = plt.subplots(rows, cols, figsize=(width, height), squeeze=False)
     sizes = sorted(table["m"].unique())
+    alphas = sorted(table["alpha"].unique())
     dashes = ["-", "--", ":", "-."]
+    markers = ["o", "s", "^", "v", "D", "x", "+", "*"]  # alpha: curves of one method and m differ by it alone
     for ax, env_id in zip(axes.flat, games, strict=False):
         g = table[table["env_id"] == env_id]
         for (h, m, a), c in g.groupby(["hashing", "m", "alpha"], sort=True):
             ax.plot(c["frames"] / 1e6, c["score_mean"], color=style.colour(h),
                     linestyle=dashes[sizes.index(m) % len(dashes)], lw=1.2,
+                    marker=markers[alphas.index(a) % len(markers)], markersize=3, markevery=max(len(c) // 8, 1),
                     label=f"{style.method_label(h)} m={m} α={a:g}")  # fmt: skip
         rand = random_scores.get(env_id)
         if rand is not None and len(rand):
@@ -146,9 +157,9 @@ def plot_learning_curves(table: pd.DataFrame, random_scores: dict[str, np.ndarra
     for ax in list(axes.flat)[len(games) :]:
         ax.set_visible(False)
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=7, frameon=False)
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=7, frameon=False)
     fig.suptitle(f"{name}: learning curves (each point: the episodes that ended in its frame bin)", fontsize=10)
-    fig.tight_layout(rect=(0, 0.04 + 0.025 * (-(-len(labels) // 4)), 1, 0.96))
+    fig.tight_layout(rect=(0, legend_height / height, 1, 1 - 0.35 / height))
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
