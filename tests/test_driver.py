@@ -509,8 +509,10 @@ def test_a_worker_is_gone_here_once_its_process_ended_or_is_a_zombie_and_never_o
 def _start_head(ray_tmp: Path, env: dict[str, str]) -> int:
     """``ray start --head`` in a session of its own, with no CPUs: a sweep that joined it could
     never run a trial.  Returns the session id, by which the test stops it."""
+    # Its agent on any free port: 52365 is the session Ray's, and asking for it cost 3.4 s of retries.
     cmd = ["ray", "start", "--head", f"--port={_free_port()}", "--num-cpus=0", "--node-ip-address=127.0.0.1",
-           f"--temp-dir={ray_tmp / 'ray'}", "--include-dashboard=false", "--disable-usage-stats"]  # fmt: skip
+           f"--temp-dir={ray_tmp / 'ray'}", "--include-dashboard=false", "--disable-usage-stats",
+           "--dashboard-agent-listen-port=0"]  # fmt: skip
     p = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     out, _ = p.communicate(timeout=120)
     assert p.returncode == 0, out
