@@ -472,14 +472,14 @@ def test_a_second_driver_is_refused_sigterm_stops_cleanly_and_a_killed_driver_co
     assert 1 <= done_before < len(spec.trials)
 
     _wait_for_cpus(2)
-    proc = _start_driver(path, tracking_uri, tmp_path)
+    proc = _start_driver(path, tracking_uri, tmp_path, "--max-concurrent", "1")  # one worker is enough to kill
     _wait_for_finished(proc, tracking_uri, "stops", done_before + 1)
     proc.kill()
     proc.communicate(timeout=30)
     _wait_for_cpus(2)
     left_running = {r.info.run_id for r in _trial_runs(tracking_uri, "stops") if r.info.status == "RUNNING"}
 
-    stats = _run(spec, tracking_uri)
+    stats = _run(spec, tracking_uri, max_concurrent=1)  # each trial worker costs seconds of CPU to start
     assert stats.exit_code == 0
     _assert_exactly_once(tracking_uri, spec)
     assert _parent_status(tracking_uri, "stops") == "FINISHED"
