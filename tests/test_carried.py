@@ -171,7 +171,7 @@ def test_a_second_machine_runs_only_what_the_committed_file_does_not_hold(
 
     uri_b = f"sqlite:///{tmp_path / 'b' / 'mlflow.db'}"
     (tmp_path / "b").mkdir()
-    run = ["run", str(sweep_file), "--tracking-uri", uri_b, "--trials-csv", str(committed)]
+    run = ["run", str(sweep_file), "--tracking-uri", uri_b, "--trials-csv", str(committed), "--max-concurrent", "1"]
     assert main(run + ["--dry-run"]) == 0
     listed = capsys.readouterr().out
     assert "2 of the 4 selected trials are done elsewhere" in listed and "trial=0 " not in listed
