@@ -418,7 +418,7 @@ def test_worker_killed_mid_trial_costs_no_trial_and_duplicates_none(ray_local, t
                 os.kill(s.info["pid"], signal.SIGKILL)
                 return
 
-    stats = _run(spec, tracking_uri, on_tick=kill_one)
+    stats = _run(spec, tracking_uri, on_tick=kill_one, max_concurrent=1)  # the killed worker's replacement: 2
     assert killed, "no trial was seen running"
     assert stats.exit_code == 0
     assert (stats.lost_workers, stats.retried) == (1, 1)
