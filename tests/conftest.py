@@ -6,7 +6,6 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import textwrap
 import time
 from collections.abc import Callable, Iterator
@@ -26,13 +25,9 @@ def pytest_configure(config: pytest.Config) -> None:
     """
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
-    from tests.warm_cache import GROUPS, STORE_TEMPLATE
+    from tests.warm_cache import GROUPS
 
     started = time.monotonic()
-    # The test processes inherit this environment: they copy the template the warm-up makes here.
-    folder = tempfile.mkdtemp(prefix="hs-store-template-")
-    config.add_cleanup(lambda: shutil.rmtree(folder, ignore_errors=True))
-    os.environ[STORE_TEMPLATE] = os.path.join(folder, "mlflow.db")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])))
     script = str(REPO / "tests" / "warm_cache.py")
     quiet = dict(cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -60,16 +55,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 @pytest.fixture(scope="session")
 def _mlflow_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """An empty, fully migrated MLflow database; copying it saves the ~3 s schema set-up per test.
-
-    Made once by the warm-up for every test process (``tests/warm_cache.py``), else here."""
+    """An empty, fully migrated MLflow database; copying it saves the ~3 s schema set-up per test."""
     from mlflow import MlflowClient
 
-    from tests.warm_cache import STORE_TEMPLATE
-
-    made = Path(os.environ.get(STORE_TEMPLATE, ""))
-    if os.environ.get(STORE_TEMPLATE) and made.is_file():
-        return made
     path = tmp_path_factory.mktemp("mlflow-template") / "mlflow.db"
     MlflowClient(tracking_uri=f"sqlite:///{path}").search_experiments()
     return path

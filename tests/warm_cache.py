@@ -1,7 +1,6 @@
 """Fill numba's on-disk cache before the suite's processes start: ``python tests/warm_cache.py PART ...``.
 
-Each part runs the smallest real call that compiles one family of cached kernels (and ``store`` makes the
-suite's empty MLflow database).  ``conftest.py`` runs
+Each part runs the smallest real call that compiles one family of cached kernels.  ``conftest.py`` runs
 the parts in two processes at once, before pytest-xdist starts its workers.  Without this, on a clean
 checkout, both workers and the Ray actors of their driver tests compile the same kernels at the same time
 (the compiled episode loop alone costs about 45 s of CPU), which made the cold suite about two minutes
@@ -45,28 +44,14 @@ def _bias() -> None:
     run_chunk(traj, replay_plan(traj, "per_action", 0.01, 1.0, m=100), 0, 0, 10, q)
 
 
-def _store() -> None:
-    """The suite's empty, migrated MLflow database (``conftest._mlflow_template``), made once for every
-    test process instead of once in each: MLflow's schema migrations take about 5 s of CPU."""
-    import os
-
-    from mlflow import MlflowClient
-
-    MlflowClient(tracking_uri=f"sqlite:///{os.environ[STORE_TEMPLATE]}").search_experiments()
-
-
-STORE_TEMPLATE = "HS_TEST_STORE_TEMPLATE"
-"""The environment variable that names the template's path, for the warm-up and the test processes."""
-
 PARTS = {
     "loop": partial(_mountain_car, "compiled"),
     "generic": partial(_mountain_car, "generic"),
     "atari": _atari,
     "bias": _bias,
-    "store": _store,
 }
-# Two groups of about equal time (loop ~45 s; generic, atari and bias ~42 s together, and the store), one per core.
-GROUPS = (("loop",), ("generic", "atari", "bias", "store"))
+# Two groups of about equal compile time (loop ~45 s; generic, atari and bias ~42 s together), one per core.
+GROUPS = (("loop",), ("generic", "atari", "bias"))
 
 if __name__ == "__main__":
     unknown = [p for p in sys.argv[1:] if p not in PARTS]
