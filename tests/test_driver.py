@@ -521,11 +521,11 @@ def _start_head(ray_tmp: Path, env: dict[str, str]) -> int:
 
 @contextlib.contextmanager
 def _agent_port_taken() -> Iterator[None]:
-    """Port 52365, which every Ray's dashboard agent asks for, held for the block: by this test if it is
-    free, else by whoever holds it already (the head, another Ray)."""
+    """Port 52365, which every Ray's dashboard agent asks for, held on the loopback for the block (where the
+    embedded Ray's agent binds): by this test if it is free, else by whoever holds it already (another Ray)."""
     holder = socket.socket()
     try:
-        holder.bind(("0.0.0.0", 52365))
+        holder.bind(("127.0.0.1", 52365))
         holder.listen()
     except OSError:
         pass  # taken already
