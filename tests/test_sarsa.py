@@ -50,13 +50,14 @@ def _dense_sarsa(episodes, actions, hasher, n_actions, layout, alpha, gamma, lam
     qs = []
     for ep, acts in zip(episodes, actions, strict=True):
         e = np.zeros_like(theta)
+        following = _dense_phi(hasher, ep[0][0], acts[0], n_actions, layout, bias)
         for t, ((ids, r), a) in enumerate(zip(ep, acts, strict=True)):
-            phi, touched = _dense_phi(hasher, ids, a, n_actions, layout, bias)
+            phi, touched = following  # phi~(s_t, a_t): the previous step's phi~(s', a'), which depends not on theta
             q = theta @ phi
             qs.append(q)
             if t + 1 < len(ep):
-                phi_next, _ = _dense_phi(hasher, ep[t + 1][0], acts[t + 1], n_actions, layout, bias)
-                delta = r + gamma * theta @ phi_next - q
+                following = _dense_phi(hasher, ep[t + 1][0], acts[t + 1], n_actions, layout, bias)
+                delta = r + gamma * theta @ following[0] - q
             else:
                 delta = r - q
             e *= gamma * lam
