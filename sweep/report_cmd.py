@@ -65,6 +65,15 @@ def add_parser(subparsers) -> None:
         ),
     )
     p.add_argument(
+        "--no-figures",
+        dest="figures",
+        action="store_false",
+        help=(
+            "write and log every CSV and print the summary, but draw no figure: seconds instead of a minute "
+            "of drawing on a large sweep, and no matplotlib"
+        ),
+    )
+    p.add_argument(
         "--trials-csv",
         action="append",
         default=[],
@@ -152,6 +161,7 @@ def main(args: argparse.Namespace) -> int:
                 carried=carried,
                 planned=spec.trials_per_cell if carried is not None else None,
                 carried_curves=curves,
+                figures=args.figures,
             )
             rep.files, replaced = publish(Path(staging), Path(out), rep.files)
             rep.notes += replaced

@@ -295,7 +295,7 @@ def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_p
         result = _result(c, ALPHA_SCORES[cell][t.index], (*cell, t.index) == ALPHA_DIVERGED)
         run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
         tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind, every=300)
-    rep = make_report(spec.name, tracking_uri, tmp_path / "out", random_episodes=0)
+    rep = make_report(spec.name, tracking_uri, tmp_path / "out", random_episodes=0, figures=False)
 
     # Independently: z over all four configurations of each game, then the mean over games.
     means = {k: np.mean(v) for k, v in ALPHA_SCORES.items()}

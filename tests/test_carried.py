@@ -48,7 +48,9 @@ def carried(make_sweep_store, tmp_path_factory):
     sweep_file = root / "carried.yaml"
     sweep_file.write_text(SWEEP)
     full = root / "from-store"
-    assert main(["report", str(sweep_file), "--tracking-uri", uri, "--out", str(full), "--diverged-at-cap"]) == 0
+    # The tests here read the CSVs: no figures (test_report.py draws them).
+    args = ["report", str(sweep_file), "--tracking-uri", uri, "--out", str(full), "--diverged-at-cap", "--no-figures"]
+    assert main(args) == 0
     return sweep_file, uri, full, root
 
 
@@ -58,7 +60,7 @@ def _csvs(folder: Path) -> dict[str, str]:
 
 def _report(sweep_file: Path, out: Path, csvs: list[Path], uri: str | None = None) -> int:
     store = uri or f"sqlite:///{out.parent / 'no-store' / 'mlflow.db'}"
-    args = ["report", str(sweep_file), "--tracking-uri", store, "--out", str(out), "--diverged-at-cap"]
+    args = ["report", str(sweep_file), "--tracking-uri", store, "--out", str(out), "--diverged-at-cap", "--no-figures"]
     for csv in csvs:
         args += ["--trials-csv", str(csv)]
     return main(args)
@@ -165,7 +167,7 @@ def test_a_second_machine_runs_only_what_the_committed_file_does_not_hold(
         tr_a.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind)
     sweep_file = tmp_path / "parts.yaml"
     sweep_file.write_text(PARTS)
-    assert main(["report", str(sweep_file), "--tracking-uri", uri_a, "--out", str(tmp_path / "a")]) == 0
+    assert main(["report", str(sweep_file), "--tracking-uri", uri_a, "--out", str(tmp_path / "a"), "--no-figures"]) == 0
     committed = tmp_path / "a" / "trials.csv"
     capsys.readouterr()
 

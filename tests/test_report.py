@@ -73,7 +73,7 @@ def store(make_sweep_store):
 
 def test_summary_matches_an_independent_computation(store, tmp_path):
     spec, uri, results, failed_key, _ = store
-    rep = make_report(spec.name, uri, tmp_path / "out")
+    rep = make_report(spec.name, uri, tmp_path / "out", figures=False)
     table = pd.read_csv(tmp_path / "out" / "summary.csv")
     assert len(table) == 8
     for _, row in table.iterrows():
@@ -373,6 +373,23 @@ def _wilson(k: int, n: int, z: float = stats.norm.ppf(0.975)) -> tuple[float, fl
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return centre - half, centre + half
+
+
+def test_no_figures_writes_the_same_tables_and_logs_them_without_drawing(fig2_store, fig2_report, tmp_path, capsys):
+    """``sweep report --no-figures``: every CSV of the full report, byte for byte, and not one figure."""
+    from sweep.cli import main
+
+    spec, uri, _, parent = fig2_store
+    _, drawn = fig2_report
+    out = tmp_path / "tables"
+    assert main(["report", spec.name, "--tracking-uri", uri, "--out", str(out), "--no-figures"]) == 0
+    assert "performance_vs_m" in capsys.readouterr().out  # the printed summary is there too
+    assert not list(out.glob("*.png"))
+    full = {p.name: p.read_bytes() for p in drawn.glob("*.csv")}
+    assert len(full) >= 7 and list(drawn.glob("*.png"))
+    assert {p.name: p.read_bytes() for p in out.glob("*.csv")} == full
+    logged = {f.path for f in Tracking(uri).client.list_artifacts(parent, "report")}
+    assert {f"report/{name}" for name in full} <= logged
 
 
 def test_divergence_counts_every_diverged_trial_with_a_wilson_interval(fig2_store, fig2_report):

@@ -135,12 +135,12 @@ def test_a_cell_with_fewer_trials_than_the_file_asks_for_is_left_out_unless_aske
             tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind), spec.name, t, result, 1, "tiles"
         )
     tr.end_parent(parent, "FINISHED", {})
-    rep = make_report(spec.name, uri, tmp_path / "a")
+    rep = make_report(spec.name, uri, tmp_path / "a", figures=False)
     assert any("leaves out 1 cell(s) with fewer than 4" in n for n in rep.notes)
     s = rep.sensitivity
     assert not ((s["hashing"] == "tug_of_war") & (s["m"] == 200) & (s["alpha"] == 0.5)).any()
     assert rep.performance.set_index(["hashing", "m"]).loc[("tug_of_war", 200), "alphas"] == "[0.01, 0.1]"
-    everything = make_report(spec.name, uri, tmp_path / "b", include_incomplete=True)
+    everything = make_report(spec.name, uri, tmp_path / "b", include_incomplete=True, figures=False)
     assert everything.performance.set_index(["hashing", "m"]).loc[("tug_of_war", 200), "alphas"] == "[0.01, 0.1, 0.5]"
     assert len(pd.read_csv(tmp_path / "a" / "trials.csv")) == len(spec.trials) - 1  # trials.csv keeps every trial
 

@@ -3,8 +3,10 @@ on the sweep's parent run."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -66,6 +68,14 @@ class Report:
     learning: pd.DataFrame = field(default_factory=pd.DataFrame)
     against_random: pd.DataFrame = field(default_factory=pd.DataFrame)
     notes: list[str] = field(default_factory=list)
+    figures: bool = True  # False: the tables only (``sweep report --no-figures``)
+
+    def draw(self, plot: Callable[..., Path | list[Path]], *args: Any) -> None:
+        """Draw one figure (or a figure per environment, as ``plot_final_score`` does) into ``files``,
+        unless the report was asked for its tables only."""
+        if self.figures:
+            drawn = plot(*args)
+            self.files += drawn if isinstance(drawn, list) else [drawn]
 
 
 def make_report(
@@ -78,6 +88,7 @@ def make_report(
     carried: pd.DataFrame | None = None,
     planned: int | None = None,
     carried_curves: pd.DataFrame | None = None,
+    figures: bool = True,
 ) -> Report:
     """Write the report of sweep ``name`` to ``out_dir`` and log every file on its parent run (``report/``).
 
@@ -109,6 +120,8 @@ def make_report(
     with the store's; the store may then hold none of the sweep (``uri`` None: no store at all).
     ``planned``: the trials per cell, when the caller has the sweep file (else read from the parent run).
     ``carried_curves``: the episodes of carried Atari trials (``sweep.report.carried.carried_curves``).
+    ``figures`` False writes and logs every CSV above and none of the figures (a large sweep's report then
+    takes seconds instead of a minute of drawing).
     """
     runs, exp = _trial_runs(uri, name, carried)
     table = summarize(runs)
@@ -128,8 +141,9 @@ def make_report(
             "trials.csv": trials.drop(columns=["env_kwargs"]).sort_values(["env_id", "hashing", "m", "alpha", "trial"]),
         },
     )
-    files += plot_final_score(best, trials, out, name) if not best.empty else []
-    rep = Report(name, table, best, files, None)
+    rep = Report(name, table, best, files, None, figures=figures)
+    if not best.empty:
+        rep.draw(plot_final_score, best, trials, out, name)
     env_ids = runs.get("params.env_id", pd.Series(dtype=object)).astype(str)
     tracking = Tracking(uri) if uri is not None else None
     rep.parent_run_id = tracking.find_parent(exp) if tracking is not None and exp is not None else None
@@ -227,8 +241,8 @@ def _figure2_outputs(
             "divergence_vs_m.csv": rep.divergence,
         },
     )
-    files.append(plot_performance(rep.performance, trials, out / "performance_vs_m.png", title))
-    files.append(plot_divergence(rep.divergence, out / "divergence_vs_m.png", title))
+    rep.draw(plot_performance, rep.performance, trials, out / "performance_vs_m.png", title)
+    rep.draw(plot_divergence, rep.divergence, out / "divergence_vs_m.png", title)
     if diverged_at_cap:
         levels = dict(zip(rep.performance["env_id"], rep.performance["random_agent_steps"], strict=True))
         rep.performance_at_cap = figure2_performance(trials, levels, at_cap=True)
@@ -241,7 +255,7 @@ def _figure2_outputs(
             },
         )
         png = out / "performance_vs_m_diverged_at_cap.png"
-        files.append(plot_performance(rep.performance_at_cap, trials, png, title))
+        rep.draw(plot_performance, rep.performance_at_cap, trials, png, title)
     _value_readings(rep, trials, out, title)
     for r in rep.performance[rep.performance["note"] != ""].itertuples():
         rep.notes.append(f"Figure 2, {r.env_id}, {r.hashing}, m={r.m}: no point, {r.note} (alphas {r.alphas})")
@@ -276,7 +290,7 @@ def _atari_outputs(rep: Report, runs: pd.DataFrame, env_ids: pd.Series, atari: p
         },
     )
     fine = score_distribution(scores, np.linspace(0.0, 1.0, 1001))  # the figure's steps within 0.001 of z
-    files.append(plot_score_distribution(fine, scores["game"].nunique(), out / "score_distribution.png", rep.name))
+    rep.draw(plot_score_distribution, fine, scores["game"].nunique(), out / "score_distribution.png", rep.name)
 
 
 def _atari_learning(
@@ -334,7 +348,7 @@ def _atari_learning(
         rep.against_random = learning_vs_random(curves, random_scores)
         files["learning_vs_random.csv"] = rep.against_random
     rep.files += _write_csvs(out, files)
-    rep.files.append(plot_learning_curves(rep.learning, random_scores, out / "learning_curves.png", rep.name))
+    rep.draw(plot_learning_curves, rep.learning, random_scores, out / "learning_curves.png", rep.name)
 
 
 def _value_readings(rep: Report, trials: pd.DataFrame, out: Path, name: str) -> None:
@@ -345,7 +359,7 @@ def _value_readings(rep: Report, trials: pd.DataFrame, out: Path, name: str) -> 
         rep.sensitivity.to_csv(out / "performance_vs_alpha.csv", index=False)
         rep.files.append(out / "performance_vs_alpha.csv")
         png = out / "performance_vs_alpha.png"
-        rep.files.append(plot_alpha_sensitivity(rep.sensitivity, rep.performance, png, name))
+        rep.draw(plot_alpha_sensitivity, rep.sensitivity, rep.performance, png, name)
     if not (fig2["q_min"].notna().any() and fig2["q_start"].notna().any()):
         return  # runs recorded before the value estimates were logged
     if fig2["q_min"].isna().any():
@@ -362,8 +376,8 @@ def _value_readings(rep: Report, trials: pd.DataFrame, out: Path, name: str) -> 
         df.to_csv(out / f, index=False)
         rep.files.append(out / f)
     png = out / "performance_vs_m_out_of_range.png"
-    rep.files.append(plot_performance(rep.performance_out_of_range, trials, png, name))
-    rep.files.append(plot_value_estimates(trials, out / "value_estimates.png", name))
+    rep.draw(plot_performance, rep.performance_out_of_range, trials, png, name)
+    rep.draw(plot_value_estimates, trials, out / "value_estimates.png", name)
 
 
 def _planned_trials(parent_run_id: str | None) -> int | None:
