@@ -538,34 +538,38 @@ def _agent_port_taken() -> Iterator[None]:
 def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_sigterm(
     ray_tmp, tmp_path, _mlflow_template
 ):
-    """One test, to start as few Rays as possible (each costs seconds).  Two sweeps run at once, each with
-    its own Ray temp root, so that one's start-up and stop overlap the other's.
+    """One test, to start as few Rays as possible (each costs seconds).  Two sweeps, each with its own Ray
+    temp root: the second runs while the first, SIGTERMed, waits for its Ray to go down.
 
-    1. Beside a live head that ``ray start`` left on the machine, ``sweep run`` starts a Ray of its
+    1. With a head gone and its address file left behind (an address nothing answers at), ``sweep run``
+       does not hang; before, it retried the dead address for minutes.
+    2. Its Ray (GCS, raylet, agents, metrics servers, workers) listens on the loopback only.
+    3. SIGTERM to the whole process group (Slurm, ``kill -- -PGID``) gives exit 130 with the runs and
+       the parent closed; before, the driver aborted (134) and left them RUNNING.
+    4. Beside a live head that ``ray start`` left on the machine, ``sweep run`` starts a Ray of its
        own; before, it joined the head.  Its dashboard agent takes a free port at once, though port 52365,
        which every Ray asks for, is taken; before, the agent retried it for 3.4 s, and ray.init waited.
-    2. With a head gone and its address file left behind (an address nothing answers at), it does not
-       hang; before, it retried the dead address for minutes.
-    3. Its Ray (GCS, raylet, agents, metrics servers, workers) listens on the loopback only.
-    4. SIGTERM to the whole process group (Slurm, ``kill -- -PGID``) gives exit 130 with the runs and
-       the parent closed; before, the driver aborted (134) and left them RUNNING.
     """
     assert embedded_ray_options()["address"] == "local"
     shutil.copy(_mlflow_template, tmp_path / "mlflow.db")
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
 
-    # 2-4: a root whose address file names a head that is gone (short: Ray's socket paths).
+    # 1-3: a root whose address file names a head that is gone (short: Ray's socket paths).
     dead_root = ray_tmp / "d"
     stale = dead_root / "ray" / "ray_current_cluster"
     stale.parent.mkdir(parents=True)
     stale.write_text(f"127.0.0.1:{_free_port()}")
     sweep = tmp_path / "group.yaml"
-    sweep.write_text(LONG.format(name="group").replace("trials: 1\n", "trials: 25\n"))  # outlasts part 1
+    sweep.write_text(LONG.format(name="group"))
     cmd = _sweep_cmd(sweep, uri, "--max-concurrent", "1")
     proc = subprocess.Popen(cmd, env=_env(RAY_TMPDIR=str(dead_root)), cwd=tmp_path, start_new_session=True,
                             text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)  # fmt: skip
     try:
-        # 1, meanwhile: beside a live head.
+        _wait_for_finished(proc, uri, "group", 1, timeout=240)
+        listening = _listening_addresses(_session_pids(proc.pid))
+        os.killpg(proc.pid, signal.SIGTERM)
+
+        # 4, while that driver stops: beside a live head.
         env = _env(RAY_TMPDIR=str(ray_tmp))
         head = _start_head(ray_tmp, env)
         try:
@@ -582,10 +586,6 @@ def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_si
             assert "Failed to bind" not in agents[0].read_text()
         finally:
             _kill_session(head)
-
-        _wait_for_finished(proc, uri, "group", 1, timeout=240)
-        listening = _listening_addresses(_session_pids(proc.pid))
-        os.killpg(proc.pid, signal.SIGTERM)
         out, _ = proc.communicate(timeout=120)
     finally:
         _kill_session(proc.pid)  # whatever the driver's Ray left behind
