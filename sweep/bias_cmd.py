@@ -27,21 +27,19 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from experiments.bias import (
-    BIAS_METHODS,
-    CHUNK,
-    Trajectory,
-    full_vector_values,
-    generate_trajectory,
-    replay_plan,
-    run_chunk,
-)
 from sweep.cli import add_tracking_uri, tracking_uri_or_fail
 from trials.config import ConfigError
 from trials.plan import TrialPlan
+
+if TYPE_CHECKING:
+    from experiments.bias import Trajectory
+
+# experiments.bias is imported where the work starts, not here: it loads numba (about 0.35 s of CPU), and
+# the CLI imports every command's module to build its parser, so each sweep command would pay for it.
 
 BIAS_ENVS = ("MountainCar-v0", "Acrobot-v1", "AcrobotBook-v0")  # Figure 1's environments
 
@@ -107,6 +105,8 @@ def compute(
 ) -> np.ndarray:
     """Sums [3 methods, 2, T] over all hash functions of the hashed replay ``plan``, chunk by chunk, locally or
     on Ray."""
+    from experiments.bias import BIAS_METHODS, CHUNK, run_chunk
+
     n_chunks = (args.hash_functions + CHUNK - 1) // CHUNK
     chunks = [(c, min(CHUNK, args.hash_functions - c * CHUNK)) for c in range(n_chunks)]
     total = np.zeros((len(BIAS_METHODS), 2, traj.steps))
@@ -143,12 +143,16 @@ def _replay_alpha(args: argparse.Namespace) -> float:
 def _ray_chunk(traj, plan, seed, chunk, count, q_full):
     import numba
 
+    from experiments.bias import run_chunk
+
     numba.set_num_threads(1)  # one Ray CPU per task
     return run_chunk(traj, plan, seed, chunk, count, q_full, threads=1)
 
 
 def to_frame(sums: np.ndarray, n: int):
     import pandas as pd
+
+    from experiments.bias import BIAS_METHODS
 
     frames = []
     steps = np.arange(sums.shape[2])
@@ -166,6 +170,8 @@ def plot(frame, path: Path, title: str) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from experiments.bias import BIAS_METHODS
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
     from sweep.report.style import METHOD_COLOURS  # the one method-to-colour mapping of every figure
@@ -201,6 +207,8 @@ def plot(frame, path: Path, title: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from experiments.bias import full_vector_values, generate_trajectory, replay_plan
+
     _validate(args)
     uri = tracking_uri_or_fail(args.tracking_uri, store_required=False)  # a bad URI is refused before the work
     if args.address:

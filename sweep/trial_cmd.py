@@ -118,7 +118,6 @@ def config_from_args(args: argparse.Namespace) -> TrialConfig:
 def run(args: argparse.Namespace) -> int:
     from sweep.spec import check_memory
     from trials.plan import plan_trial
-    from trials.trial import run_trial
 
     try:
         config = config_from_args(args)
@@ -131,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
         what = "--env-kwarg" if config.env_kwargs else "--env"
         reason = " ".join(str(err).split())
         args._parser.error(f"{what}: {config.env_id} cannot be built: {type(err).__name__}: {reason}")
+    from trials.trial import run_trial  # after the checks: it loads numba, which a refused input need not wait for
+
     bar = None if args.json else _Bar(sys.stderr)
     result = run_trial(plan, progress=bar)
     if bar is not None:
