@@ -2,6 +2,8 @@
 
     python -m benchmarks.atari_cost sweeps/atari_paper.yaml --from atari_alpha_sweep \
         [--tracking-uri URI] [--cores 64,256,1024] [--out cost.csv]
+    python -m benchmarks.atari_cost sweeps/atari_paper.yaml --from sweeps/atari_alpha_sweep.yaml \
+        --trials-csv docs/figures/atari_alpha_sweep/trials.csv [--tracking-uri URI]
 
 An Atari trial's cost is its agent steps, and they depend on how long the episodes of the learned
 policy are, which differs by game and changes as the agent learns.  So each FINISHED trial of the
@@ -11,6 +13,12 @@ asks for, the mean length of its last ``TAIL`` episodes.  A long sweep with a fr
 (``max_frames``) stops there.  A trial that diverged is counted at the steps it took (the learner
 stops).  The prediction per game is the mean over the short sweep's trials of that game, times the
 long sweep's trials of that game; agent steps per second are the short trials' own, per game.
+
+A short sweep run over several machines is in no one store: ``--trials-csv`` carries in the trials of
+committed reports, as ``sweep report --trials-csv`` does (``sweep.report.carried``; ``--from`` is then
+the short sweep's file), their episodes from the ``curves.csv.gz`` beside each trials.csv.  A trials.csv
+holds no run time, so a carried trial counts for the episodes and the divergence rate but not for the
+agent steps per second, which come from the store's trials only (blank where a game has none there).
 
 Wall time on a cluster of C cores is at least the core-hours over C, and at least the longest single
 trial (a trial runs on one core): the table gives the larger.  Where the long sweep has FINISHED
@@ -50,20 +58,35 @@ def predicted_steps(lengths: np.ndarray, episodes: int, max_steps: float | None,
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.atari_cost", description=__doc__.split("\n\n")[0])
     ap.add_argument("sweep", type=Path, help="the long sweep file")
-    ap.add_argument("--from", dest="short", required=True, help="the finished short sweep's name in the store")
+    ap.add_argument(
+        "--from", dest="short", required=True,
+        help="the finished short sweep: its name in the store, or its file (needed with --trials-csv)",
+    )  # fmt: skip
+    ap.add_argument(
+        "--trials-csv", action="append", default=[], metavar="CSV",
+        help="a committed report's trials.csv of the short sweep, carried in (repeatable)",
+    )  # fmt: skip
     ap.add_argument("--tracking-uri", default=None, help="the MLflow store (default: as sweep run)")
     ap.add_argument("--cores", default=",".join(map(str, CORES)), help="cluster sizes for the wall time")
     ap.add_argument("--out", type=Path, default=None, help="write the table as CSV here")
     args = ap.parse_args(argv)
 
     from envs.ale_protocols import PROTOCOLS, is_atari
+    from sweep.report.carried import CarriedError, carried_curves, carried_runs
     from sweep.spec import SpecError, load_spec
-    from sweep.tracking import Tracking, finished, resolve_tracking_uri
+    from sweep.tracking import TAG_KEY, Tracking, finished, resolve_tracking_uri
 
     try:
         spec = load_spec(args.sweep)
         cores = [int(c) for c in args.cores.split(",")]
-    except (SpecError, ValueError) as err:
+        short_name, carried = args.short, None
+        if args.trials_csv:
+            if not Path(args.short).is_file():
+                raise ValueError(f"--from: with --trials-csv, give the short sweep's file, not {args.short!r}")
+            short = load_spec(args.short)
+            short_name = short.name
+            carried = carried_runs(short, args.trials_csv)
+    except (SpecError, ValueError, CarriedError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     if spec.feature_kind != "atari":
@@ -80,31 +103,55 @@ def main(argv: list[str] | None = None) -> int:
         return [] if exp is None else list(finished(tr.trial_runs(exp)).values())
 
     per_game: dict[str, list[tuple[float, float, float, bool]]] = collections.defaultdict(list)
-    for r in finished_runs(args.short):
-        game = r.data.params.get("env_id", "")
+
+    def add(game: str, lengths: np.ndarray, diverged: bool, rate: float) -> None:
         if not is_atari(game) or game not in trials_per_game:
-            continue
-        lengths = np.asarray(tr.read_curve(r.info.run_id)["length"], dtype=float)
-        diverged = r.data.tags.get("outcome") == "diverged"
-        m = r.data.metrics
-        rate = m["steps"] / m["seconds"] if m.get("seconds") else float("nan")
+            return
         tail = float(lengths[-TAIL:].mean()) if lengths.size else float("nan")
         per_game[game].append((predicted_steps(lengths, first.episodes, max_steps, diverged), rate, tail, diverged))
+
+    in_store = set()
+    for r in finished_runs(short_name):
+        in_store.add(r.data.tags.get(TAG_KEY))
+        m = r.data.metrics
+        rate = m["steps"] / m["seconds"] if m.get("seconds") else float("nan")
+        lengths = np.asarray(tr.read_curve(r.info.run_id)["length"], dtype=float)
+        add(r.data.params.get("env_id", ""), lengths, r.data.tags.get("outcome") == "diverged", rate)
+    no_curve = 0
+    if carried is not None and not carried.empty:
+        rows = carried[~carried[f"tags.{TAG_KEY}"].isin(in_store)]  # the store's own run of a key comes first
+        episodes = {
+            k: g.sort_values("episode")
+            for k, g in carried_curves(args.trials_csv, set(rows[f"tags.{TAG_KEY}"])).groupby("key")
+        }
+        for row in rows.to_dict("records"):
+            curve = episodes.get(row[f"tags.{TAG_KEY}"])
+            if curve is None:
+                no_curve += 1
+                continue
+            lengths = np.asarray(curve["length"], dtype=float)
+            add(row["params.env_id"], lengths, row["tags.outcome"] == "diverged", float("nan"))
+    if no_curve:
+        print(f"note: {no_curve} carried trials have no episodes in a curves.csv.gz and are left out", file=sys.stderr)
     if not per_game:
-        print(f"error: {args.short!r} has no FINISHED trial of the games of {spec.name!r}", file=sys.stderr)
+        print(f"error: {short_name!r} has no FINISHED trial of the games of {spec.name!r}", file=sys.stderr)
         return 2
     measured = collections.defaultdict(list)
     for r in finished_runs(spec.name):
         measured[r.data.params.get("env_id", "")].append(r.data.metrics["steps"])
 
-    rows, total_hours, longest = [], 0.0, 0.0
+    rows, total_hours, longest, untimed = [], 0.0, 0.0, []
     for game in sorted(per_game):
         p = per_game[game]
         steps = float(np.mean([x[0] for x in p]))
-        rate = float(np.nanmean([x[1] for x in p]))
+        timed = [x[1] for x in p if not np.isnan(x[1])]
+        rate = float(np.mean(timed)) if timed else float("nan")  # NaN: only carried trials, which hold no time
         hours = trials_per_game[game] * steps / rate / 3600
-        total_hours += hours
-        longest = max(longest, max(x[0] for x in p) / rate / 3600)
+        if timed:
+            total_hours += hours
+            longest = max(longest, max(x[0] for x in p) / rate / 3600)
+        else:
+            untimed.append(game)
         got = measured.get(game, [])
         rows.append(
             {
@@ -112,19 +159,22 @@ def main(argv: list[str] | None = None) -> int:
                 "short_trials": len(p),
                 "diverged_fraction": f"{np.mean([x[3] for x in p]):.3f}",
                 "frames_per_episode": f"{np.nanmean([x[2] for x in p]) * skip:.0f}",
-                "agent_steps_per_second": f"{rate:.0f}",
+                "agent_steps_per_second": f"{rate:.0f}" if timed else "",
+                "timed_trials": len(timed),
                 "predicted_steps_per_trial": f"{steps:.4g}",
                 "trials": trials_per_game[game],
-                "predicted_core_hours": f"{hours:.1f}",
+                "predicted_core_hours": f"{hours:.1f}" if timed else "",
                 "finished_trials": len(got),
                 "measured_steps_per_trial": f"{np.mean(got):.4g}" if got else "",
             }
         )
     budget = f"{first.episodes} episodes" + (f" or {first.max_frames:,} frames" if first.max_frames else "")
-    print(f"{spec.name}: {budget} a trial, predicted from {args.short} (last {TAIL} episodes' length)")
+    print(f"{spec.name}: {budget} a trial, predicted from {short_name} (last {TAIL} episodes' length)")
     print_table(rows)
     missing = sorted(set(trials_per_game) - set(per_game))
-    print(f"total: {total_hours:,.1f} core-hours" + (f" ({len(missing)} games have no prediction)" if missing else ""))
+    left = [f"{len(missing)} games have no prediction"] if missing else []
+    left += [f"{len(untimed)} games have no timed trial in the store"] if untimed else []
+    print(f"total: {total_hours:,.1f} core-hours" + (f" ({'; '.join(left)})" if left else ""))
     print(f"longest single trial: {longest:.1f} h")
     for c in cores:
         print(f"  on {c:>5} cores: {max(total_hours / c, longest):,.1f} h wall")

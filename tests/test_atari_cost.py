@@ -4,6 +4,7 @@ trials are planted in a real SQLite MLflow store the way a sweep writes them."""
 from __future__ import annotations
 
 import csv
+import shutil
 
 import numpy as np
 import pytest
@@ -46,8 +47,9 @@ def test_more_episodes_run_at_the_last_episodes_length_and_a_frame_budget_stops_
     assert predicted_steps(lengths, 10, None, True) == 80  # a diverged trial stops where it stopped
 
 
-def test_the_table_predicts_each_game_from_its_own_trials(make_sweep_store, tmp_path, capsys):
-    uri, tr, spec, exp, parent = make_sweep_store("atari-cost", SHORT)
+def _plant(make_sweep_store, label: str):
+    """The short sweep's trials, finished in a new store as a sweep logs them; returns (uri, spec)."""
+    uri, tr, spec, exp, parent = make_sweep_store(label, SHORT)
     for t in spec.trials:
         lengths = _lengths(t.config.env_id, t.index)
         result = TrialResult(
@@ -58,6 +60,11 @@ def test_the_table_predicts_each_game_from_its_own_trials(make_sweep_store, tmp_
         )  # fmt: skip
         run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
         tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind, every=50)
+    return uri, spec
+
+
+def test_the_table_predicts_each_game_from_its_own_trials(make_sweep_store, tmp_path, capsys):
+    uri, spec = _plant(make_sweep_store, "atari-cost")
     long = tmp_path / "long.yaml"
     long.write_text(LONG)
     out = tmp_path / "cost.csv"
@@ -82,3 +89,41 @@ def test_a_sweep_that_is_not_atari_is_refused(tmp_path, capsys):
     f.write_text("name: mc\nenv: {id: MountainCar-v0}\nhashing: standard\nm: 50\nalpha: 0.5\n")
     assert main([str(f), "--from", "x", "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"]) == 2
     assert "is not an Atari sweep" in capsys.readouterr().err
+
+
+def test_trials_carried_from_a_committed_report_predict_as_the_store_does_and_give_no_rate(
+    make_sweep_store, _mlflow_template, tmp_path, capsys
+):
+    """A short sweep whose store is gone: its committed trials.csv and curves.csv.gz give the same episodes,
+    so the same predicted steps and frames; they hold no run time, so no rate and no core-hours."""
+    from sweep.report.build import make_report
+
+    uri, spec = _plant(make_sweep_store, "atari-cost-carried")
+    short_file = tmp_path / "short.yaml"
+    short_file.write_text(SHORT)
+    long = tmp_path / "long.yaml"
+    long.write_text(LONG)
+    make_report(spec.name, uri, tmp_path / "report", random_episodes=0, figures=False)
+    assert (tmp_path / "report" / "curves.csv.gz").is_file()
+    from_store, carried = tmp_path / "store.csv", tmp_path / "carried.csv"
+    assert main([str(long), "--from", spec.name, "--tracking-uri", uri, "--out", str(from_store)]) == 0
+    shutil.copy(_mlflow_template, tmp_path / "empty.db")  # a store with none of the trials: a new machine's
+    empty = f"sqlite:///{tmp_path / 'empty.db'}"
+    argv = [str(long), "--from", str(short_file), "--trials-csv", str(tmp_path / "report" / "trials.csv")]
+    assert main([*argv, "--tracking-uri", empty, "--out", str(carried)]) == 0
+    a = {r["game"]: r for r in csv.DictReader(from_store.open())}
+    b = {r["game"]: r for r in csv.DictReader(carried.open())}
+    assert a.keys() == b.keys() == {"ALE/Breakout-v5", "ALE/Seaquest-v5"}
+    for game in a:
+        for column in ("short_trials", "diverged_fraction", "frames_per_episode", "predicted_steps_per_trial"):
+            assert a[game][column] == b[game][column], (game, column)
+        assert (a[game]["timed_trials"], b[game]["timed_trials"]) == ("2", "0")
+        assert b[game]["agent_steps_per_second"] == b[game]["predicted_core_hours"] == ""
+    assert "2 games have no timed trial in the store" in capsys.readouterr().out
+    # The store and the file together: the store's runs of the same keys are used, and carry the time.
+    both = tmp_path / "both.csv"
+    assert main([*argv, "--tracking-uri", uri, "--out", str(both)]) == 0
+    assert both.read_text() == from_store.read_text()
+    # With --trials-csv, --from must be the file that validates the rows.
+    assert main([*argv[:2], spec.name, *argv[3:], "--tracking-uri", empty]) == 2
+    assert "give the short sweep's file" in capsys.readouterr().err
