@@ -11,6 +11,7 @@ in agent steps); an episode's frames are its agent steps times the protocol's fr
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -134,7 +135,14 @@ def plot_learning_curves(table: pd.DataFrame, random_scores: dict[str, np.ndarra
     # (the alpha sweep's first trials) is as wide as its legend and its title, and the legend clears the axis
     # label: a label such as "tug-of-war m=20000 α=0.01" takes about 2.3 in at 7 pt.
     legend_height = 0.16 * -(-n_labels // ncol) + 0.15
-    width, height = max(4.2 * cols, 2.3 * ncol), 3.2 * rows + legend_height + 0.4
+    width = max(4.2 * cols, 2.3 * ncol)
+    # The title wraps to the figure's width (about 11 characters an inch at 10 pt): one game's panel alone
+    # is narrower than the title on one line, whose ends were cut off.
+    title = textwrap.fill(
+        f"{name}: learning curves (each point: the episodes that ended in its frame bin)", int(width * 11)
+    )
+    title_height = 0.2 * (title.count("\n") + 1) + 0.15
+    height = 3.2 * rows + legend_height + title_height + 0.05
     fig, axes = plt.subplots(rows, cols, figsize=(width, height), squeeze=False)
     sizes = sorted(table["m"].unique())
     alphas = sorted(table["alpha"].unique())
@@ -158,8 +166,8 @@ def plot_learning_curves(table: pd.DataFrame, random_scores: dict[str, np.ndarra
         ax.set_visible(False)
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=7, frameon=False)
-    fig.suptitle(f"{name}: learning curves (each point: the episodes that ended in its frame bin)", fontsize=10)
-    fig.tight_layout(rect=(0, legend_height / height, 1, 1 - 0.35 / height))
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, legend_height / height, 1, 1 - title_height / height))
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
