@@ -16,9 +16,10 @@ long sweep's trials of that game; agent steps per second are the short trials' o
 
 A short sweep run over several machines is in no one store: ``--trials-csv`` carries in the trials of
 committed reports, as ``sweep report --trials-csv`` does (``sweep.report.carried``; ``--from`` is then
-the short sweep's file), their episodes from the ``curves.csv.gz`` beside each trials.csv.  A trials.csv
-holds no run time, so a carried trial counts for the episodes and the divergence rate but not for the
-agent steps per second, which come from the store's trials only (blank where a game has none there).
+the short sweep's file), their episodes from the ``curves.csv.gz`` beside each trials.csv, and their
+speed from its ``seconds`` column.  A trials.csv written before that column existed gives a trial's
+episodes and outcome but no speed: the agent steps per second are then the other trials' (blank where a
+game has no timed trial).
 
 Wall time on a cluster of C cores is at least the core-hours over C, and at least the longest single
 trial (a trial runs on one core): the table gives the larger.  Where the long sweep has FINISHED
@@ -130,7 +131,9 @@ def main(argv: list[str] | None = None) -> int:
                 no_curve += 1
                 continue
             lengths = np.asarray(curve["length"], dtype=float)
-            add(row["params.env_id"], lengths, row["tags.outcome"] == "diverged", float("nan"))
+            seconds = row.get("metrics.seconds", float("nan"))  # absent from a trials.csv older than the column
+            rate = row["metrics.steps"] / seconds if seconds and not np.isnan(seconds) else float("nan")
+            add(row["params.env_id"], lengths, row["tags.outcome"] == "diverged", rate)
     if no_curve:
         print(f"note: {no_curve} carried trials have no episodes in a curves.csv.gz and are left out", file=sys.stderr)
     if not per_game:
@@ -173,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     print_table(rows)
     missing = sorted(set(trials_per_game) - set(per_game))
     left = [f"{len(missing)} games have no prediction"] if missing else []
-    left += [f"{len(untimed)} games have no timed trial in the store"] if untimed else []
+    left += [f"{len(untimed)} games have no timed trial"] if untimed else []
     print(f"total: {total_hours:,.1f} core-hours" + (f" ({'; '.join(left)})" if left else ""))
     print(f"longest single trial: {longest:.1f} h")
     for c in cores:

@@ -91,11 +91,13 @@ def test_a_sweep_that_is_not_atari_is_refused(tmp_path, capsys):
     assert "is not an Atari sweep" in capsys.readouterr().err
 
 
-def test_trials_carried_from_a_committed_report_predict_as_the_store_does_and_give_no_rate(
+def test_trials_carried_from_a_committed_report_give_the_stores_table(
     make_sweep_store, _mlflow_template, tmp_path, capsys
 ):
-    """A short sweep whose store is gone: its committed trials.csv and curves.csv.gz give the same episodes,
-    so the same predicted steps and frames; they hold no run time, so no rate and no core-hours."""
+    """A short sweep whose store is gone: its committed trials.csv (with each trial's seconds) and curves.csv.gz
+    give the same table as the store.  A trials.csv older than its seconds column gives no speed."""
+    import pandas as pd
+
     from sweep.report.build import make_report
 
     uri, spec = _plant(make_sweep_store, "atari-cost-carried")
@@ -103,27 +105,34 @@ def test_trials_carried_from_a_committed_report_predict_as_the_store_does_and_gi
     short_file.write_text(SHORT)
     long = tmp_path / "long.yaml"
     long.write_text(LONG)
-    make_report(spec.name, uri, tmp_path / "report", random_episodes=0, figures=False)
-    assert (tmp_path / "report" / "curves.csv.gz").is_file()
+    report = tmp_path / "report"
+    make_report(spec.name, uri, report, random_episodes=0, figures=False)
+    assert (report / "curves.csv.gz").is_file()
     from_store, carried = tmp_path / "store.csv", tmp_path / "carried.csv"
     assert main([str(long), "--from", spec.name, "--tracking-uri", uri, "--out", str(from_store)]) == 0
     shutil.copy(_mlflow_template, tmp_path / "empty.db")  # a store with none of the trials: a new machine's
     empty = f"sqlite:///{tmp_path / 'empty.db'}"
-    argv = [str(long), "--from", str(short_file), "--trials-csv", str(tmp_path / "report" / "trials.csv")]
+    argv = [str(long), "--from", str(short_file), "--trials-csv", str(report / "trials.csv")]
     assert main([*argv, "--tracking-uri", empty, "--out", str(carried)]) == 0
+    assert carried.read_text() == from_store.read_text()
+    # The store and the file together: the store's runs of the same keys are used, each trial once.
+    both = tmp_path / "both.csv"
+    assert main([*argv, "--tracking-uri", uri, "--out", str(both)]) == 0
+    assert both.read_text() == from_store.read_text()
+    # A trials.csv written before the seconds column: the same episodes, outcomes and frames, no speed.
+    pd.read_csv(report / "trials.csv", dtype=str).drop(columns=["seconds"]).to_csv(report / "old.csv", index=False)
+    old = tmp_path / "old.csv"
+    capsys.readouterr()
+    assert main([*argv[:3], "--trials-csv", str(report / "old.csv"), "--tracking-uri", empty, "--out", str(old)]) == 0
     a = {r["game"]: r for r in csv.DictReader(from_store.open())}
-    b = {r["game"]: r for r in csv.DictReader(carried.open())}
+    b = {r["game"]: r for r in csv.DictReader(old.open())}
     assert a.keys() == b.keys() == {"ALE/Breakout-v5", "ALE/Seaquest-v5"}
     for game in a:
         for column in ("short_trials", "diverged_fraction", "frames_per_episode", "predicted_steps_per_trial"):
             assert a[game][column] == b[game][column], (game, column)
         assert (a[game]["timed_trials"], b[game]["timed_trials"]) == ("2", "0")
         assert b[game]["agent_steps_per_second"] == b[game]["predicted_core_hours"] == ""
-    assert "2 games have no timed trial in the store" in capsys.readouterr().out
-    # The store and the file together: the store's runs of the same keys are used, and carry the time.
-    both = tmp_path / "both.csv"
-    assert main([*argv, "--tracking-uri", uri, "--out", str(both)]) == 0
-    assert both.read_text() == from_store.read_text()
+    assert "2 games have no timed trial" in capsys.readouterr().out
     # With --trials-csv, --from must be the file that validates the rows.
     assert main([*argv[:2], spec.name, *argv[3:], "--tracking-uri", empty]) == 2
     assert "give the short sweep's file" in capsys.readouterr().err

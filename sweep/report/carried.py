@@ -54,6 +54,9 @@ CURVE_COLUMNS = ("key", "episode", "return", "length")
 _NUMBERS = ("steps", *METRICS, *VALUE_METRICS)
 """The per-trial numbers ``trial_values`` reads from a run's metrics, as trials.csv names them."""
 
+_TIMES = ("seconds",)
+"""Carried like ``_NUMBERS``, but never compared: the same trial run again elsewhere takes another time."""
+
 _REQUIRED = ("key", "cell", "trial", "outcome", "seed", "hash_seed", "env_id", "hashing", "m", "alpha", "steps")
 
 
@@ -181,7 +184,7 @@ def _as_run(spec: SweepSpec, plan: dict, row: dict, at: str) -> dict:
         "tags.outcome": str(row["outcome"]),
         **{f"params.{k}": v for k, v in params.items()},
     }
-    for name in _NUMBERS:
+    for name in (*_NUMBERS, *_TIMES):  # a trials.csv written before a column existed lacks it
         value = row.get(name, math.nan)
         if value is not None and not pd.isna(value):
             run[f"metrics.{name}"] = float(value)

@@ -276,10 +276,11 @@ def trial_values(runs: pd.DataFrame) -> pd.DataFrame:
     Columns: ``env_id``, ``hashing``, ``m`` (int), ``alpha`` (float), ``key``, ``cell``, ``outcome``,
     ``max_episode_steps``, ``env_kwargs`` (a dict), each of ``METRICS`` (NaN where the run has none),
     then ``trial`` (the index in its cell), ``steps`` (agent steps), ``seed`` and ``hash_seed`` (as
-    text: 64-bit values), with which ``sweep trial`` reruns one trial, and each of ``VALUE_METRICS``.
+    text: 64-bit values), with which ``sweep trial`` reruns one trial, each of ``VALUE_METRICS``, and
+    ``seconds`` (the trial's run time, for its speed: a measurement, not a result).
     """
     cols = ["env_id", "hashing", "m", "alpha", "key", "cell", "outcome", "max_episode_steps", "env_kwargs"]
-    cols += list(METRICS) + ["trial", "steps", "seed", "hash_seed"] + list(VALUE_METRICS)
+    cols += list(METRICS) + ["trial", "steps", "seed", "hash_seed"] + list(VALUE_METRICS) + ["seconds"]
     if runs.empty or "status" not in runs:
         return pd.DataFrame(columns=cols)
     fin = runs[runs["status"] == "FINISHED"]
@@ -307,6 +308,7 @@ def trial_values(runs: pd.DataFrame) -> pd.DataFrame:
                 metric: pd.to_numeric(col(f"metrics.{metric}"), errors="coerce").astype(float)
                 for metric in VALUE_METRICS
             },
+            "seconds": pd.to_numeric(col("metrics.seconds"), errors="coerce").astype(float),
         }
     )
     out = out.dropna(subset=["m", "alpha"])
