@@ -46,6 +46,11 @@ for i in $(seq 0 19); do PLAN+=("$ACRO --only m=100,153,235 --only trial=$(trial
 for i in $(seq 0 19); do PLAN+=("sweeps/mountain_car_paper_action_bias.yaml --only trial=$(trials "$i")"); done
 
 if [ "${first}" = "--list" ]; then for k in "${!PLAN[@]}"; do echo "$k ${PLAN[$k]}"; done; exit 0; fi
+# A new machine may have none of the dependencies: every part would then fail at once, one after another.
+if ! python -c "import ale_py, gymnasium, mlflow, numba, pandas, ray" 2> /dev/null; then
+  echo "long_runs.sh: the dependencies are not installed: pip install -e '$repo[dev]' first" >&2
+  exit 2
+fi
 # A pid of 0 (or none) means nothing to wait for; kill -0 0 would test our own process group and wait forever.
 if [ "${wait_pid:-0}" -gt 0 ]; then while kill -0 "$wait_pid" 2>/dev/null; do sleep 20; done; fi
 mkdir -p /work/stores/reports
