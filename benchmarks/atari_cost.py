@@ -72,10 +72,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="write the table as CSV here")
     args = ap.parse_args(argv)
 
+    import pandas as pd
+
     from envs.ale_protocols import PROTOCOLS, is_atari
-    from sweep.report.carried import CarriedError, carried_curves, carried_runs
+    from sweep.report.carried import CarriedError, carried_curves, carried_runs, is_carried, merge_runs
+    from sweep.report.summary import load_runs
     from sweep.spec import SpecError, load_spec
-    from sweep.tracking import TAG_KEY, Tracking, finished, resolve_tracking_uri
+    from sweep.tracking import TAG_KEY, Tracking, TrackingError, finished, resolve_tracking_uri
 
     try:
         spec = load_spec(args.sweep)
@@ -111,29 +114,34 @@ def main(argv: list[str] | None = None) -> int:
         tail = float(lengths[-TAIL:].mean()) if lengths.size else float("nan")
         per_game[game].append((predicted_steps(lengths, first.episodes, max_steps, diverged), rate, tail, diverged))
 
-    in_store = set()
-    for r in finished_runs(short_name):
-        in_store.add(r.data.tags.get(TAG_KEY))
-        m = r.data.metrics
-        rate = m["steps"] / m["seconds"] if m.get("seconds") else float("nan")
-        lengths = np.asarray(tr.read_curve(r.info.run_id)["length"], dtype=float)
-        add(r.data.params.get("env_id", ""), lengths, r.data.tags.get("outcome") == "diverged", rate)
+    # The store's runs and the carried ones, merged as sweep report merges them: a key in both must carry the
+    # same numbers, and its store run is the one used.
+    try:
+        runs, _ = load_runs(tr.uri, short_name)
+        if not runs.empty:  # oldest first: the FINISHED run of a key that ``finished`` takes
+            runs = runs.sort_values("start_time", kind="stable")
+    except TrackingError:  # no such sweep in the store: only the carried trials, if any
+        runs = pd.DataFrame()
+    try:
+        runs = merge_runs(runs, carried) if carried is not None else runs
+    except CarriedError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    key = f"tags.{TAG_KEY}"
+    fin = runs[runs["status"] == "FINISHED"].drop_duplicates(key) if not runs.empty else runs
+    from_files = is_carried(fin) if not fin.empty else pd.Series(dtype=bool)
+    curves = carried_curves(args.trials_csv, set(fin.loc[from_files, key])) if from_files.any() else None
+    episodes = dict(tuple(curves.groupby("key"))) if curves is not None else {}
     no_curve = 0
-    if carried is not None and not carried.empty:
-        rows = carried[~carried[f"tags.{TAG_KEY}"].isin(in_store)]  # the store's own run of a key comes first
-        episodes = {
-            k: g.sort_values("episode")
-            for k, g in carried_curves(args.trials_csv, set(rows[f"tags.{TAG_KEY}"])).groupby("key")
-        }
-        for row in rows.to_dict("records"):
-            curve = episodes.get(row[f"tags.{TAG_KEY}"])
-            if curve is None:
-                no_curve += 1
-                continue
-            lengths = np.asarray(curve["length"], dtype=float)
-            seconds = row.get("metrics.seconds", float("nan"))  # absent from a trials.csv older than the column
-            rate = row["metrics.steps"] / seconds if seconds and not np.isnan(seconds) else float("nan")
-            add(row["params.env_id"], lengths, row["tags.outcome"] == "diverged", rate)
+    for row, carried_row in zip(fin.to_dict("records"), from_files, strict=True):
+        if carried_row and row[key] not in episodes:
+            no_curve += 1
+            continue
+        curve = episodes[row[key]] if carried_row else tr.read_curve(row["run_id"])
+        seconds = row.get("metrics.seconds")  # absent from a trials.csv older than the column
+        rate = row["metrics.steps"] / seconds if seconds and not pd.isna(seconds) else float("nan")
+        lengths = np.asarray(curve["length"], dtype=float)
+        add(str(row.get("params.env_id", "")), lengths, row.get("tags.outcome") == "diverged", rate)
     if no_curve:
         print(f"note: {no_curve} carried trials have no episodes in a curves.csv.gz and are left out", file=sys.stderr)
     if not per_game:

@@ -133,6 +133,13 @@ def test_trials_carried_from_a_committed_report_give_the_stores_table(
         assert (a[game]["timed_trials"], b[game]["timed_trials"]) == ("2", "0")
         assert b[game]["agent_steps_per_second"] == b[game]["predicted_core_hours"] == ""
     assert "2 games have no timed trial" in capsys.readouterr().out
+    # A trial whose committed numbers disagree with the store's run of it is refused, as sweep report refuses it.
+    edited = pd.read_csv(report / "trials.csv", dtype=str)
+    edited.loc[0, "steps"] = str(int(edited.loc[0, "steps"]) + 1)
+    edited.to_csv(report / "edited.csv", index=False)
+    capsys.readouterr()
+    assert main([*argv[:3], "--trials-csv", str(report / "edited.csv"), "--tracking-uri", uri]) == 2
+    assert "recorded twice with different steps" in capsys.readouterr().err
     # With --trials-csv, --from must be the file that validates the rows.
     assert main([*argv[:2], spec.name, *argv[3:], "--tracking-uri", empty]) == 2
     assert "give the short sweep's file" in capsys.readouterr().err
