@@ -849,10 +849,30 @@ def test_ray_addresses_are_auto_local_host_port_or_ray_client_urls():
 # ------------------------------------------------------------- issue 23: the second adversarial round
 
 
+# Short trials (alpha = 0.5 reaches the goal in a few hundred steps) among long ones (alpha = 0: every
+# episode runs to the 2,000-step cap, 5M agent steps, about 1 s).  In any run of consecutive trials a
+# long one follows each short one, so a unit of several trials is still running for a long trial's
+# length after its first trial is FINISHED, however loaded the machine: the driver and the worker share
+# the CPU alike.
+MIXED = """\
+name: {name}
+seed: 7
+env: {{id: MountainCar-v0, max_episode_steps: 2000}}
+features: {{kind: tiles, tilings: 10, bins: 9}}
+hashing: [standard, tug_of_war]
+m: 200
+alpha: [0.5, 0.0]
+lambda: 0.9
+episodes: 2500
+eval_episodes: 3
+trials: 3
+"""
+
+
 def test_an_interrupt_counts_what_the_store_holds(ray_local, tracking_uri, monkeypatch):
     """Ctrl-C while a unit of several trials runs: its first trials are FINISHED in the store, but their
     unit never returns.  The summary said 3 FINISHED where the store held 4; it counts the store."""
-    spec = parse_spec(SMALL.format(name="count", trials=3))  # 12 short trials
+    spec = parse_spec(MIXED.format(name="count"))  # 12 trials, half of them long
     # Units of several trials whatever the machine's speed: on a loaded machine the first trial took
     # over UNIT_SECONDS, every unit stayed at one trial, and the interrupt never came.
     monkeypatch.setattr("sweep.driver.UNIT_SECONDS", 1e6)
