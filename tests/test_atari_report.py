@@ -17,6 +17,7 @@ from scipy import stats
 from sweep.cli import main
 from sweep.report.atari import game_name
 from sweep.report.build import make_report
+from sweep.report.random_play import RANDOM_PLAY_FILE, random_play
 from sweep.spec import parse_spec
 from sweep.tracking import TAG_ROLE, Tracking
 from trials.baselines import random_agent_atari
@@ -235,9 +236,13 @@ def test_atari_outputs_are_logged_on_the_parent_run_and_printed(store, tmp_path,
         assert row["score_mean"] == pytest.approx(np.mean(kept), rel=1e-12)
     freeway = random_agent_atari("ALE/Freeway-v5", 2)[0]
     assert (against.loc[against["game"] == "Freeway", "random_mean"] == freeway.mean()).all()
+    # Every episode of random play is kept, so the test against it can be checked from the files alone.
+    kept = pd.read_csv(out / "random_play.csv")
+    assert kept.groupby("env_id").size().to_dict() == {f"ALE/{g}-v5": 2 for g in {k[0] for k in SCORES}}
+    assert kept.loc[kept["env_id"] == "ALE/Freeway-v5", "score"].tolist() == freeway.tolist()
     logged = {f.path for f in Tracking(uri).client.list_artifacts(parent, "report")}
     want = {"normalized_scores.csv", "welch.csv", "score_distribution.png", "summary.csv"}
-    want |= {"learning_curves.csv", "learning_curves.png", "learning_vs_random.csv"}
+    want |= {"learning_curves.csv", "learning_curves.png", "learning_vs_random.csv", "random_play.csv"}
     assert {f"report/{f}" for f in want} <= logged
     # The child runs are the documented schema: the feature kind is a param, eval metrics are absent.
     runs = Tracking(uri).trial_runs(Tracking(uri).experiment_id(spec.name))
@@ -245,6 +250,32 @@ def test_atari_outputs_are_logged_on_the_parent_run_and_printed(store, tmp_path,
     assert len(finished) == 5 * 4 * 4 - 3
     assert all(r.data.tags[TAG_ROLE] == "trial" and r.data.params["features"] == "atari" for r in finished)
     assert all("eval_length_mean" not in r.data.metrics for r in finished)
+
+
+def test_random_play_is_reused_from_the_report_only_when_drawn_alike(tmp_path):
+    """A report keeps its random play in random_play.csv; the next report into the same directory reads
+    a game's episodes back when protocol, seed, episode count and ale-py version all match."""
+    game = "ALE/Breakout-v5"  # short random episodes
+    truth = random_agent_atari(game, 2)
+    scores, table, reused = random_play([game], 2, "paper", tmp_path)
+    assert reused == [] and scores[game].tolist() == truth[0].tolist()
+    assert table["length"].tolist() == truth[1].tolist()
+    # Planted scores under the same inputs are what the next call returns: it read them, it did not play.
+    planted = table.assign(score=[7.0, 9.0])
+    planted.to_csv(tmp_path / RANDOM_PLAY_FILE, index=False)
+    scores, again, reused = random_play([game], 2, "paper", tmp_path)
+    assert reused == [game] and scores[game].tolist() == [7.0, 9.0]
+    pd.testing.assert_frame_equal(again, planted, check_dtype=False)
+    # Any input that differs draws the episodes again.
+    for changed in (planted.assign(ale_py="0.0.1"), planted.assign(seed=1), planted.assign(protocol="other")):
+        changed.to_csv(tmp_path / RANDOM_PLAY_FILE, index=False)
+        scores, _, reused = random_play([game], 2, "paper", tmp_path)
+        assert reused == [] and scores[game].tolist() == truth[0].tolist()
+    planted.to_csv(tmp_path / RANDOM_PLAY_FILE, index=False)
+    scores, table, reused = random_play([game], 3, "paper", tmp_path)
+    assert reused == [] and scores[game].tolist() == random_agent_atari(game, 3)[0].tolist()
+    (tmp_path / RANDOM_PLAY_FILE).write_text("not,the,format\n1,2,3\n")
+    assert random_play([game], 2, "paper", tmp_path)[2] == []
 
 
 def test_game_names():

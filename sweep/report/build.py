@@ -36,6 +36,7 @@ from sweep.report.learning import (
     learning_vs_random,
     plot_learning_curves,
 )
+from sweep.report.random_play import RANDOM_PLAY_FILE, random_play
 from sweep.report.sensitivity import alpha_sensitivity, plot_alpha_sensitivity, plot_value_estimates, value_estimates
 from sweep.report.summary import best_alpha, load_runs, plot_final_score, pooled_settings, summarize, trial_values
 from sweep.tracking import TAG_KEY, Tracking, TrackingError
@@ -100,7 +101,9 @@ def make_report(
     plus ``alpha_selection.csv`` when a (hashing, m) was run at several alphas; the cross-game
     analysis then uses the selected alpha of each (hashing, m).  Atari runs also get, at every alpha
     (``sweep.report.learning``): ``learning_curves.csv`` / ``.png`` and ``learning_vs_random.csv``, against
-    ``random_episodes`` episodes of random play per game (0: no random play, and no test against it).
+    ``random_episodes`` episodes of random play per game (0: no random play, and no test against it),
+    kept in ``random_play.csv`` and reused from it by the next report into ``out`` when drawn alike
+    (``sweep.report.random_play``).
 
     ``diverged_at_cap`` adds Figure 2 under ``AT_CAP_RULE`` (every alpha admissible, a diverged
     trial scored at the episode cap), beside the paper's and under other names:
@@ -305,8 +308,6 @@ def _atari_learning(
     """The learning curves and the test against random play, at every alpha, from each trial's episodes:
     its curve.csv in the store, or, for a trial carried from a trials.csv, the curves.csv.gz beside it.
     Writes curves.csv.gz (every episode of every trial drawn) so that a later report can carry them."""
-    from trials.baselines import random_agent_atari
-
     fin = runs[(runs["status"] == "FINISHED") & runs["params.env_id"].astype(str).map(is_atari)]
     carried = set(fin.loc[is_carried(fin), f"tags.{TAG_KEY}"])
     have = set() if carried_curves is None or carried_curves.empty else set(carried_curves["key"])
@@ -339,11 +340,15 @@ def _atari_learning(
     raw = pd.concat(parts, ignore_index=True)
     curves = episode_frames(raw, protocol)
     max_frames = float(frames_of.max()) if frames_of.notna().any() else float(curves["frames"].max())
-    random_scores = {
-        env_id: random_agent_atari(env_id, random_episodes, protocol)[0] for env_id in sorted(atari["env_id"].unique())
-    } if random_episodes > 0 else {}  # fmt: skip
     rep.learning = learning_curves(curves, max_frames)
     files = {"learning_curves.csv": rep.learning, CURVES_FILE: raw[list(CURVE_COLUMNS)].sort_values(["key", "episode"])}
+    random_scores: dict[str, np.ndarray] = {}
+    if random_episodes > 0:
+        random_scores, files[RANDOM_PLAY_FILE], reused = random_play(
+            list(atari["env_id"].unique()), random_episodes, protocol, out
+        )
+        if reused:
+            rep.notes.append(f"random play of {len(reused)} games reused from {out / RANDOM_PLAY_FILE}")
     if random_scores:
         rep.against_random = learning_vs_random(curves, random_scores)
         files["learning_vs_random.csv"] = rep.against_random
