@@ -5,8 +5,11 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
+from sweep.report.screen import READINGS, VERDICT_COLOURS, screen_cells, screen_table
+from sweep.report.screen import main as screen_main
 from sweep.spec import load_spec
 
 SCREEN = Path(__file__).resolve().parents[1] / "sweeps" / "screen"
@@ -72,3 +75,59 @@ def test_run_c_is_the_screened_bias_ablation_at_the_paper_budget_on_the_same_key
         assert (c.traces, c.action_bias, c.episodes, c.eval_episodes) == ("accumulating", "unhashed", 10_000, 500)
         if t.key in first:  # trials 0-9: the screen's trial, hash function and streams, at the paper's budget
             assert c == dataclasses.replace(first[t.key], **budget)
+
+
+# ------------------------------------------------------------------- the screen's table and verdict map
+
+FIGURES = Path(__file__).resolve().parents[1] / "docs" / "figures"
+REPORTS = sorted(FIGURES.glob("screen_*"))
+
+
+def test_the_committed_screen_table_is_what_the_committed_reports_stack_to():
+    """docs/figures/screen.csv is rebuilt from the committed report folders, not kept by hand."""
+    table = screen_table(REPORTS)
+    committed = pd.read_csv(FIGURES / "screen.csv")
+    pd.testing.assert_frame_equal(table, committed, rtol=1e-9, check_dtype=False)
+
+
+def test_the_screen_table_counts_each_methods_trials_from_the_trials_themselves():
+    """Each row's trial and divergence counts against the report's trials.csv, its verdict and p against
+    the comparison file of its reading."""
+    table = screen_table(REPORTS)
+    assert len(table) == len(REPORTS) * len(READINGS) * 8  # 8 m per file
+    for d in REPORTS:
+        trials = pd.read_csv(d / "trials.csv")
+        mine = table[table["sweep"] == d.name]
+        for reading, file in READINGS.items():
+            comparison = pd.read_csv(d / file).set_index("m")
+            for r in mine[mine["reading"] == reading].itertuples():
+                assert r.verdict == comparison.loc[r.m, "verdict"]
+                assert r.p_value == pytest.approx(comparison.loc[r.m, "p_value"], nan_ok=True)
+                for h in ("standard", "tug_of_war"):
+                    t = trials[(trials["hashing"] == h) & (trials["m"] == r.m)]
+                    assert getattr(r, f"{h}_trials") == len(t)
+                    assert getattr(r, f"{h}_diverged") == (t["outcome"] == "diverged").sum()
+
+
+def test_the_verdict_map_draws_one_cell_per_row_coloured_by_its_verdict(tmp_path):
+    table = screen_table(REPORTS)
+    cells = screen_cells(table)
+    assert len(cells) == len(table)
+    assert (cells["colour"] == table["verdict"].map(VERDICT_COLOURS)).all()
+    tested = table["verdict"] != "not tested"
+    assert (cells.loc[~tested, "label"] == "n/t").all()
+    p_values = table.loc[tested, "p_value"].tolist()
+    assert [float(x) for x in cells.loc[tested, "label"]] == pytest.approx(p_values, rel=0.05)  # 2 figures
+    with pytest.raises(ValueError, match="no colour"):
+        screen_cells(table.assign(verdict="better, somehow"))
+    # Drawn from the command line, on two files of one environment (drawing all of them costs seconds).
+    png, two = tmp_path / "screen.png", REPORTS[:2]
+    assert screen_main([str(d) for d in two] + ["--out", str(tmp_path / "s.csv"), "--figure", str(png)]) == 0
+    assert png.stat().st_size > 20_000
+    written = pd.read_csv(tmp_path / "s.csv")
+    pd.testing.assert_frame_equal(written, screen_table(two), rtol=1e-12, check_dtype=False)
+
+
+def test_the_screen_table_refuses_a_folder_with_no_report(tmp_path, capsys):
+    assert screen_main([str(tmp_path), "--out", str(tmp_path / "s.csv")]) == 2
+    assert "no comparison.csv" in capsys.readouterr().err and not (tmp_path / "s.csv").exists()
