@@ -181,7 +181,13 @@ def test_normalized_scores_match_an_independent_computation(report):
 def test_welch_counts_match_scipy_on_the_planted_scores(report):
     rep, out = report
     welch = pd.read_csv(out / "welch.csv")
-    assert list(welch.columns) == ["method", "baseline", "m", "better", "worse", "no_difference"]
+    counts = ["better", "worse", "no_difference"]
+    paper = ["paper_better", "paper_worse", "paper_no_difference", "paper_games"]
+    assert list(welch.columns) == ["method", "baseline", "m", *counts, "games", *paper]
+    assert (welch["games"] == welch[counts].sum(axis=1)).all() and (welch["games"] == 5).all()
+    # The paper's counts (Sec. 4.2.2) beside them, at its m, for its pair.
+    by_m = welch.set_index("m")
+    assert by_m.loc[1000, paper].tolist() == [38, 5, 12, 55] and by_m.loc[5000, paper].tolist() == [41, 7, 7, 55]
     # No dependent_sign runs: only the paper's pair.
     assert set(zip(welch["method"], welch["baseline"], strict=True)) == {("tug_of_war", "standard")}
     expected = _expected_welch()
@@ -400,6 +406,8 @@ def test_dependent_sign_gets_welch_counts_against_both_methods_and_its_own_colou
     welch = pd.read_csv(tmp_path / "out" / "welch.csv")
     pairs = [("tug_of_war", "standard"), ("dependent_sign", "standard"), ("tug_of_war", "dependent_sign")]
     assert list(zip(welch["method"], welch["baseline"], strict=True)) == pairs
+    # The paper's counts are its pair's alone: blank on the dependent-sign rows.
+    assert welch["paper_better"].notna().tolist() == [p == ("tug_of_war", "standard") for p in pairs]
     expected = {}
     for method, baseline in pairs:
         c = {"better": 0, "worse": 0, "no_difference": 0}

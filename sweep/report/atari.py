@@ -22,6 +22,8 @@ from sweep.stats import welch
 
 __all__ = [
     "PAPER_ALPHAS",
+    "PAPER_WELCH",
+    "PAPER_GAMES",
     "TIE_RTOL",
     "game_name",
     "normalized_scores",
@@ -40,6 +42,12 @@ PAPER_ALPHAS: dict[tuple[str, int], float] = {
     ("tug_of_war", 20000): 0.5,
 }
 """The alpha the paper chose per (hashing, m) with its own alpha sweep (Sec. 4.2.2), beside the selection."""
+
+PAPER_WELCH: dict[int, tuple[int, int]] = {1000: (38, 5), 5000: (41, 7), 20000: (35, 5)}
+"""Per m, the games where the paper found tug-of-war significantly better and worse than standard hashing
+(Sec. 4.2.2, two-tailed Welch at 99%), of ``PAPER_GAMES``; ``welch.csv`` puts them beside its own counts."""
+
+PAPER_GAMES = 55
 
 TIE_RTOL = 1e-12
 """Scores of a game closer than this (relative) count as equal for the all-equal rule."""
@@ -185,7 +193,9 @@ def welch_counts(trials: pd.DataFrame, level: float = 0.99) -> tuple[pd.DataFram
     ``ValueError`` otherwise: select the alphas first, ``atari_alpha_selection``).
 
     :returns: ``(counts, per_game)``: counts with columns ``method``, ``baseline``, ``m``,
-        ``better``, ``worse``, ``no_difference``; per game ``method``, ``baseline``, ``m``, ``game``,
+        ``better``, ``worse``, ``no_difference``, ``games`` (their sum), and, for tug-of-war against standard
+        hashing at the paper's m, the paper's counts over its 55 games (``paper_better``, ``paper_worse``,
+        ``paper_no_difference``, ``paper_games``; blank elsewhere); per game ``method``, ``baseline``, ``m``, ``game``,
         ``method_mean``, ``baseline_mean``, ``method_n``, ``baseline_n``, ``t``, ``p_value``,
         ``testable``, ``verdict`` (one of the three count names), ``method_alpha``, ``baseline_alpha``.
     """
@@ -258,7 +268,18 @@ def _count_verdicts(per_game: pd.DataFrame) -> pd.DataFrame:
                 **{k: int(c.get(k, 0)) for k in ("better", "worse", "no_difference")},
             )
         )
-    return pd.DataFrame(counts, columns=["method", "baseline", "m", "better", "worse", "no_difference"])
+    out = pd.DataFrame(counts, columns=["method", "baseline", "m", "better", "worse", "no_difference"])
+    out["games"] = out[["better", "worse", "no_difference"]].sum(axis=1)
+    # The paper's counts, on its 55 games, for its own pair only; blank elsewhere.
+    paper = [
+        PAPER_WELCH.get(int(m)) if (meth, base) == ("tug_of_war", "standard") else None
+        for meth, base, m in zip(out["method"], out["baseline"], out["m"], strict=True)
+    ]
+    out["paper_better"] = pd.array([c[0] if c else None for c in paper], dtype="Int64")
+    out["paper_worse"] = pd.array([c[1] if c else None for c in paper], dtype="Int64")
+    out["paper_no_difference"] = pd.array([PAPER_GAMES - sum(c) if c else None for c in paper], dtype="Int64")
+    out["paper_games"] = pd.array([PAPER_GAMES if c else None for c in paper], dtype="Int64")
+    return out
 
 
 _M_STYLES = ("-", "--", ":", "-.")  # one line style per table size; the colour is the method's
