@@ -162,6 +162,7 @@ def main(args: argparse.Namespace) -> int:
                 planned=spec.trials_per_cell if carried is not None else None,
                 carried_curves=curves,
                 figures=args.figures,
+                kept_dir=Path(out),  # the last report's random play, reused where drawn alike
             )
             rep.files, replaced = publish(Path(staging), Path(out), rep.files)
             rep.notes += replaced

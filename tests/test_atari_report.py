@@ -246,6 +246,13 @@ def test_atari_outputs_are_logged_on_the_parent_run_and_printed(store, tmp_path,
     kept = pd.read_csv(out / "random_play.csv")
     assert kept.groupby("env_id").size().to_dict() == {f"ALE/{g}-v5": 2 for g in {k[0] for k in SCORES}}
     assert kept.loc[kept["env_id"] == "ALE/Freeway-v5", "score"].tolist() == freeway.tolist()
+    # The next report into the same --out reads them back (sweep report draws in a private directory and
+    # moves the files into --out, so it must read the kept file from --out, not from where it draws).
+    again = ["report", spec.name, "--tracking-uri", uri, "--out", str(out), "--random-episodes", "2", "--no-figures"]
+    assert main(again) == 0
+    assert f"random play reused for 5 of 5 games from {out / 'random_play.csv'}" in capsys.readouterr().out
+    pd.testing.assert_frame_equal(pd.read_csv(out / "random_play.csv"), kept)
+    pd.testing.assert_frame_equal(pd.read_csv(out / "learning_vs_random.csv"), against)
     logged = {f.path for f in Tracking(uri).client.list_artifacts(parent, "report")}
     want = {"normalized_scores.csv", "welch.csv", "score_distribution.png", "summary.csv"}
     want |= {"learning_curves.csv", "learning_curves.png", "learning_vs_random.csv", "random_play.csv"}
@@ -281,6 +288,13 @@ def test_random_play_is_reused_from_the_report_only_when_drawn_alike(tmp_path):
     scores, table, reused = random_play([game], 3, "paper", tmp_path)
     assert reused == [] and scores[game].tolist() == random_agent_atari(game, 3)[0].tolist()
     (tmp_path / RANDOM_PLAY_FILE).write_text("not,the,format\n1,2,3\n")
+    assert random_play([game], 2, "paper", tmp_path)[2] == []
+    # A link is not read, as the report never writes through one (sweep.safe_files).
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    planted.to_csv(elsewhere / RANDOM_PLAY_FILE, index=False)
+    (tmp_path / RANDOM_PLAY_FILE).unlink()
+    (tmp_path / RANDOM_PLAY_FILE).symlink_to(elsewhere / RANDOM_PLAY_FILE)
     assert random_play([game], 2, "paper", tmp_path)[2] == []
 
 

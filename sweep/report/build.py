@@ -90,6 +90,7 @@ def make_report(
     planned: int | None = None,
     carried_curves: pd.DataFrame | None = None,
     figures: bool = True,
+    kept_dir: str | Path | None = None,
 ) -> Report:
     """Write the report of sweep ``name`` to ``out_dir`` and log every file on its parent run (``report/``).
 
@@ -102,8 +103,9 @@ def make_report(
     analysis then uses the selected alpha of each (hashing, m).  Atari runs also get, at every alpha
     (``sweep.report.learning``): ``learning_curves.csv`` / ``.png`` and ``learning_vs_random.csv``, against
     ``random_episodes`` episodes of random play per game (0: no random play, and no test against it),
-    kept in ``random_play.csv`` and reused from it by the next report into ``out`` when drawn alike
-    (``sweep.report.random_play``).
+    kept in ``random_play.csv`` and reused from a previous report's when drawn alike
+    (``sweep.report.random_play``): the one in ``kept_dir`` (``sweep report``'s --out, where the report
+    is drawn elsewhere and moved), or else in ``out_dir``.
 
     ``diverged_at_cap`` adds Figure 2 under ``AT_CAP_RULE`` (every alpha admissible, a diverged
     trial scored at the episode cap), beside the paper's and under other names:
@@ -162,7 +164,8 @@ def make_report(
     atari = trials[trials["env_id"].map(is_atari)]
     if not atari.empty:
         _atari_outputs(rep, runs, env_ids, atari, out)
-        _atari_learning(rep, runs, atari, out, tracking, random_episodes, carried_curves)
+        kept = Path(kept_dir) if kept_dir is not None else out
+        _atari_learning(rep, runs, atari, out, kept, tracking, random_episodes, carried_curves)
     if rep.parent_run_id is not None:
         for f in files:
             tracking.log_artifact(rep.parent_run_id, str(f), "report")
@@ -301,6 +304,7 @@ def _atari_learning(
     runs: pd.DataFrame,
     atari: pd.DataFrame,
     out: Path,
+    kept: Path,
     tracking: Tracking | None,
     random_episodes: int,
     carried_curves: pd.DataFrame | None,
@@ -344,11 +348,11 @@ def _atari_learning(
     files = {"learning_curves.csv": rep.learning, CURVES_FILE: raw[list(CURVE_COLUMNS)].sort_values(["key", "episode"])}
     random_scores: dict[str, np.ndarray] = {}
     if random_episodes > 0:
-        random_scores, files[RANDOM_PLAY_FILE], reused = random_play(
-            list(atari["env_id"].unique()), random_episodes, protocol, out
-        )
+        games = list(atari["env_id"].unique())
+        random_scores, files[RANDOM_PLAY_FILE], reused = random_play(games, random_episodes, protocol, kept)
         if reused:
-            rep.notes.append(f"random play of {len(reused)} games reused from {out / RANDOM_PLAY_FILE}")
+            source = kept / RANDOM_PLAY_FILE
+            rep.notes.append(f"random play reused for {len(reused)} of {len(games)} games from {source}")
     if random_scores:
         rep.against_random = learning_vs_random(curves, random_scores)
         files["learning_vs_random.csv"] = rep.against_random

@@ -26,7 +26,7 @@ _INPUTS = ["protocol", "seed", "ale_py"]
 
 def _kept(path: Path) -> pd.DataFrame:
     """The episodes a previous report kept, or none if the file is absent or not in this format."""
-    if not path.exists():
+    if path.is_symlink() or not path.is_file():  # read only a file the report wrote, as it writes (sweep.safe_files)
         return pd.DataFrame(columns=RANDOM_PLAY_COLUMNS)
     try:
         kept = pd.read_csv(path, dtype={"env_id": str, "protocol": str, "ale_py": str})
