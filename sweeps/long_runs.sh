@@ -11,11 +11,12 @@
 # Rerunning resumes: exactly once per trial, and a part already in the store or in the committed trials.csv
 # is a no-op.  SHA must know sweep run --trials-csv (50e4691 or later).
 #
-# The order interleaves Figure 2 run (a) with the Atari alpha sweep, one training game a part, so that the
-# paper's main experiment is not pushed back by two days of Mountain Car.  Run (a) goes in parts of 5 trials
-# per cell (a part is a complete 5-trial Figure 2); the Atari sweeps go a game a part (a game's learning
-# curves need all of its trials in one store).  After Freeway's part come the two parts of the check at
-# 5 times the frames (issue 21: Freeway did not beat random play in 1,000,000 frames).
+# Run (a) goes in parts of 5 trials per cell (a part is a complete 5-trial Figure 2); the Atari sweeps go a
+# game a part (a game's learning curves need all of its trials in one store).  Parts 0 to 4 (run (a)'s first
+# 10 trials per cell, Freeway's alpha sweep and the check at 5 times the frames) ran interleaved.  From part 5
+# the Atari runs go first, all of them, and then the rest of Figure 2: every issue needs all of its runs
+# before it is done, so interleaving only delayed the Atari issue by the Mountain Car parts between, about
+# 13 hours, and finished Figure 2 no sooner.  Run (a)'s 5- and 10-trial figures decide nothing either.
 wait_pid=$1; sha=$2; first=${3:-0}
 here=$(cd "$(dirname "$0")" && pwd); repo=$(dirname "$here")
 MC=sweeps/mountain_car_paper_replacing.yaml
@@ -29,19 +30,14 @@ trials() { seq -s, $((5 * $1)) $((5 * $1 + 4)); }  # part K of a 100-trial file:
 FIVE=sweeps/atari_five_times_frames.yaml  # issue 21: Freeway, which did not learn in 1M frames, at 5M
 
 PLAN=()
-for i in 0 1 2 3 4; do
-  PLAN+=("$MC --only trial=$(trials $i)")
-  PLAN+=("$ALPHA $ALPHA_PART --only env_id=ALE/${GAMES[$i]}-v5")
-  if [ "$i" = 0 ]; then
-    PLAN+=("$FIVE --only hashing=standard --only alpha=0.05")
-    PLAN+=("$FIVE --only hashing=tug_of_war --only alpha=0.5")
-  fi
-done
-for i in 0 1 2 3 4; do
-  PLAN+=("$MC --only trial=$(trials $((i + 5)))")
-  PLAN+=("$COMPARE --only env_id=ALE/${GAMES[$i]}-v5")
-done
-for i in $(seq 10 19); do PLAN+=("$MC --only trial=$(trials "$i")"); done
+PLAN+=("$MC --only trial=$(trials 0)")                                # 0
+PLAN+=("$ALPHA $ALPHA_PART --only env_id=ALE/${GAMES[0]}-v5")         # 1
+PLAN+=("$FIVE --only hashing=standard --only alpha=0.05")             # 2
+PLAN+=("$FIVE --only hashing=tug_of_war --only alpha=0.5")            # 3
+PLAN+=("$MC --only trial=$(trials 1)")                                # 4
+for i in 1 2 3 4; do PLAN+=("$ALPHA $ALPHA_PART --only env_id=ALE/${GAMES[$i]}-v5"); done  # 5-8
+for i in 0 1 2 3 4; do PLAN+=("$COMPARE --only env_id=ALE/${GAMES[$i]}-v5"); done          # 9-13
+for i in $(seq 2 19); do PLAN+=("$MC --only trial=$(trials "$i")"); done                   # 14-31
 for i in $(seq 0 19); do PLAN+=("$ACRO --only m=100,153,235 --only trial=$(trials "$i")"); done
 for i in $(seq 0 19); do PLAN+=("sweeps/mountain_car_paper_action_bias.yaml --only trial=$(trials "$i")"); done
 
