@@ -21,7 +21,6 @@ __all__ = ["RANDOM_PLAY_FILE", "RANDOM_PLAY_COLUMNS", "random_play"]
 
 RANDOM_PLAY_FILE = "random_play.csv"
 RANDOM_PLAY_COLUMNS = ["env_id", "protocol", "seed", "ale_py", "episode", "score", "length"]
-_INPUTS = ["protocol", "seed", "ale_py"]
 
 
 def _kept(path: Path) -> pd.DataFrame:
