@@ -62,4 +62,11 @@ for k in $(seq "$first" $((${#PLAN[@]} - 1))); do
     --out "/work/stores/reports/$name" --diverged-at-cap --include-incomplete "${carried[@]}") \
     > "/work/stores/reports/$name.log" 2>&1
   echo "$(date -u +%FT%TZ) part $k done and reported (rc=$?): ${PLAN[$k]}" >> /work/stores/queue.log
+  # touch /work/stores/stop-after-part: stop here, between parts, where stopping costs no trial (for a quiet
+  # measurement, or a new frozen commit); resume with FIRST = the next part.
+  if [ -e /work/stores/stop-after-part ]; then
+    rm -f /work/stores/stop-after-part
+    echo "$(date -u +%FT%TZ) stopped after part $k (stop-after-part); resume with FIRST=$((k + 1))" >> /work/stores/queue.log
+    exit 0
+  fi
 done
