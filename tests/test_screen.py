@@ -83,11 +83,16 @@ FIGURES = Path(__file__).resolve().parents[1] / "docs" / "figures"
 REPORTS = sorted(FIGURES.glob("screen_*"))
 
 
-def test_the_committed_screen_table_is_what_the_committed_reports_stack_to():
-    """docs/figures/screen.csv is rebuilt from the committed report folders, not kept by hand."""
-    table = screen_table(REPORTS)
-    committed = pd.read_csv(FIGURES / "screen.csv")
-    pd.testing.assert_frame_equal(table, committed, rtol=1e-9, check_dtype=False)
+@pytest.mark.parametrize(
+    ("table", "folders"),
+    [("screen.csv", REPORTS), ("verdicts.csv", [*REPORTS, FIGURES / "mountain_car_paper_replacing"])],
+    ids=["screen", "both budgets"],
+)
+def test_the_committed_verdict_tables_are_what_the_committed_reports_stack_to(table, folders):
+    """docs/figures/screen.csv (the quick budget) and verdicts.csv (with the paper-budget run) are rebuilt
+    from the committed report folders, not kept by hand: a report committed without its table fails here."""
+    committed = pd.read_csv(FIGURES / table)
+    pd.testing.assert_frame_equal(screen_table(folders), committed, rtol=1e-9, check_dtype=False)
 
 
 def test_the_screen_table_counts_each_methods_trials_from_the_trials_themselves():
