@@ -71,7 +71,16 @@ from sweep.probes import (
     embedded_ray_options,
     wait_for_tracking_server,
 )
-from sweep.processes import STOP_SIGNALS, driver_alive_here, gone_here, is_interrupt, process_identity
+from sweep.processes import (
+    HELD_SIGNALS,
+    driver_alive_here,
+    gone_here,
+    hold_stop_requests,
+    is_interrupt,
+    kill_if_same,
+    process_identity,
+    stop_signal,
+)
 from sweep.spec import SweepSpec, Trial, select_trials
 from sweep.tracking import (
     CLAIM_LOST,
@@ -102,6 +111,7 @@ UNIT_SECONDS = 2.0
 _POLL_SECONDS = 0.5
 _STOP_WAIT_SECONDS = 60.0  # how long a stop waits for killed workers to be gone
 _EXIT_GRACE_SECONDS = 2.0  # how long after Ray reports a killed worker dead its process may take to exit
+_KILL_AFTER_SECONDS = 2.0  # how long a stopping worker of this host may live on after ray.kill before SIGKILL
 _STARTUP_FAILURES = 3  # per slot, before the driver gives up on starting workers
 
 
@@ -408,6 +418,10 @@ class Driver:
         try:
             self._connect()
             self._schedule()
+            # Every trial is done: a stop request during Ray's shutdown (seconds) left the parent RUNNING,
+            # with no summary, on a sweep whose trials had all FINISHED.  Inside the try: one that comes
+            # before the hold is an interrupt, and _finish sees that nothing was left to run.
+            self._shield("finishing: the trials are done and the sweep's record is being closed; please wait")
         except BaseException as err:
             if isinstance(err, ClaimLost):
                 raise  # the sweep's runs and parent are the other driver's now: touch nothing
@@ -429,7 +443,7 @@ class Driver:
                 self._print("note: already connected to Ray; --address ignored")
         else:
             self._owns_ray = True  # set first: a Ray half-started by an interrupted init is shut down too
-            handlers = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
+            handlers = {sig: signal.getsignal(sig) for sig in HELD_SIGNALS}
             try:
                 if self._ray_address:
                     ray.init(address=self._ray_address)
@@ -670,9 +684,14 @@ class Driver:
         # cores: a RUNNING run with no params), so a worker on this host whose ref resolved is given up to
         # _EXIT_GRACE_SECONDS more for its process to go.  Not longer: on a SIGTERM to the whole process
         # group the workers hang on the dead GCS, and Ray ends this driver 60 s after its GCS went.
+        # A worker of this host still alive _KILL_AFTER_SECONDS after ray.kill is sent SIGKILL by its pid,
+        # which is what ray.kill does when Ray is up.  On a group SIGTERM it is not: the workers hung on the
+        # dead GCS until they gave up, and the stop waited for them 37 s on a loaded machine.
         here = socket.gethostname()
         local = {r: (info["host"], info["pid"]) for r, info in pending.items() if info and info["host"] == here}
         resolved: dict[Any, float] = {}
+        kill_at = time.monotonic() + _KILL_AFTER_SECONDS
+        killed: set[Any] = set()
 
         def stopped(r: Any, now: float) -> bool:
             if r in local and gone_here(*local[r]):
@@ -689,6 +708,11 @@ class Driver:
                     resolved.setdefault(r, now)
                 all_resolved = len(ready) == len(late)  # then ray.wait returned at once, and will again
                 late = [r for r in late if not stopped(r, now)]
+                if now >= kill_at:
+                    for r in late:
+                        if r in local and r not in killed:
+                            killed.add(r)
+                            kill_if_same(local[r][1], pending[r].get("identity", ""))
                 if late and all_resolved:
                     time.sleep(0.05)
         except Exception:
@@ -708,18 +732,25 @@ class Driver:
         n = self.tracking.mark_lost(running, "interrupted (Ctrl-C, SIGTERM or SIGHUP)", status="KILLED")
         self._print(f"stopped; {n} unfinished trial runs marked KILLED. Run the same command again to resume.")
 
-    def _shield(self) -> None:
-        """From here on a second Ctrl-C or SIGTERM only says to wait: cut short, the clean-up would
-        leave the parent run RUNNING and print no summary."""
+    def _shield(self, note: str = "still stopping: the runs are being closed in the store; please wait") -> None:
+        """From here on a second Ctrl-C or SIGTERM only says to wait (``note``): cut short, the clean-up
+        would leave the parent run RUNNING and print no summary."""
         if self._shielded is not None or threading.current_thread() is not threading.main_thread():
             return
+        if all(signal.getsignal(s) is stop_signal for s in HELD_SIGNALS):  # sweep run's handler
+            hold_stop_requests(lambda: self._print(note))
+            self._shielded = {}
+            return
 
+        # In-process use (a notebook, the tests' own Driver.run) keeps its handlers, swapped for now.
         def wait(signum: int, frame: Any) -> None:
-            self._print("still stopping: the runs are being closed in the store; please wait")
+            self._print(note)
 
-        self._shielded = {s: signal.signal(s, wait) for s in (signal.SIGINT, *STOP_SIGNALS)}
+        self._shielded = {s: signal.signal(s, wait) for s in HELD_SIGNALS}
 
     def _unshield(self) -> None:
+        if self._shielded == {}:
+            hold_stop_requests(None)
         for s, handler in (self._shielded or {}).items():
             signal.signal(s, handler if handler is not None else signal.SIG_DFL)
         self._shielded = None
@@ -736,6 +767,10 @@ class Driver:
         st.store_error = self._verify_store()
         if st.store_error:
             self._print(f"error: {st.store_error}")
+        if st.interrupted and st.finished == st.total and not st.store_error:
+            # The stop came after the last trial had finished: the sweep is complete, and says so.
+            self._print("note: every trial had FINISHED before the stop request; the sweep is complete")
+            st.interrupted, status = False, "FINISHED"
         if not st.interrupted and (st.finished < st.total or st.store_error):
             status = "FAILED"
         st.wall_seconds = time.perf_counter() - t_start

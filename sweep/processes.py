@@ -11,16 +11,21 @@ import os
 import signal
 import socket
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 __all__ = [
     "STOP_SIGNALS",
+    "HELD_SIGNALS",
+    "hold_stop_requests",
     "install_sigterm_handler",
+    "stop_signal",
     "is_interrupt",
     "process_identity",
     "driver_alive_here",
     "gone_here",
+    "kill_if_same",
 ]
 
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
@@ -28,15 +33,38 @@ STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 terminal was closed, an ssh session dropped), which would otherwise kill the driver with no clean-up."""
 
 
+HELD_SIGNALS = (signal.SIGINT, *STOP_SIGNALS)
+"""Every stop request: what a clean-up holds back (``hold_stop_requests``)."""
+
+_hold: Callable[[], None] | None = None
+
+
 def install_sigterm_handler() -> None:
-    """Make SIGTERM and SIGHUP (``STOP_SIGNALS``) stop the sweep as Ctrl-C does."""
+    """Make SIGTERM and SIGHUP (``STOP_SIGNALS``) stop the sweep as Ctrl-C does, and route Ctrl-C
+    through the same handler, so that a clean-up can hold all three back (``hold_stop_requests``)."""
     if threading.current_thread() is threading.main_thread():
-        for sig in STOP_SIGNALS:
-            signal.signal(sig, _stop_signal)
+        for sig in HELD_SIGNALS:
+            signal.signal(sig, stop_signal)
 
 
-def _stop_signal(signum: int, frame: Any) -> None:
+def stop_signal(signum: int, frame: Any) -> None:
+    """The handler of ``install_sigterm_handler``: KeyboardInterrupt, or only the held note."""
+    note = _hold
+    if note is not None:
+        note()
+        return
     raise KeyboardInterrupt
+
+
+def hold_stop_requests(note: Callable[[], None] | None) -> None:
+    """While ``note`` is set, a stop request to ``stop_signal`` only calls it; None ends the hold.
+
+    One assignment, so that no stop request can land half-way.  Swapping the handlers instead lost
+    stop requests to a race: ``signal.signal`` first runs the handlers of signals already pending,
+    so a SIGTERM that came a moment before the swap raised KeyboardInterrupt from inside it.
+    """
+    global _hold
+    _hold = note
 
 
 def is_interrupt(err: BaseException) -> bool:
@@ -90,3 +118,15 @@ def gone_here(host: str, pid: int) -> bool:
         return True
     except OSError:
         return False
+
+
+def kill_if_same(pid: int, identity: str) -> bool:
+    """SIGKILL process ``pid`` of this host if it is still the process ``identity`` (``process_identity``)
+    names; True if the signal was sent.  An empty identity, or a pid now reused, is left alone."""
+    if not identity or process_identity(pid) != identity:
+        return False
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        return False
+    return True

@@ -13,6 +13,7 @@ from typing import Any
 
 import ray
 
+from sweep.processes import process_identity
 from sweep.spec import Trial
 from sweep.tracking import Tracking, TrialRecord, finished
 
@@ -53,7 +54,12 @@ class TrialWorker:
     def hello(self) -> dict[str, Any]:
         import trials.trial  # noqa: F401 - pay the import (and compiled-kernel load) before the first unit
 
-        return {"pid": os.getpid(), "host": socket.gethostname(), "node": ray.get_runtime_context().get_node_id()}
+        pid = os.getpid()
+        # identity: the driver kills this process by pid only while the pid still names it (sweep.driver).
+        return {
+            "pid": pid, "host": socket.gethostname(), "node": ray.get_runtime_context().get_node_id(),
+            "identity": process_identity(pid),
+        }  # fmt: skip
 
     def status(self) -> dict[str, Any]:
         with self._lock:

@@ -503,6 +503,55 @@ def test_a_worker_is_gone_here_once_its_process_ended_or_is_a_zombie_and_never_o
     assert not gone_here(here + "-elsewhere", child.pid)  # another host's pid says nothing here
 
 
+_HOLD_SCRIPT = """
+import os, signal
+from sweep.processes import HELD_SIGNALS, hold_stop_requests, install_sigterm_handler
+install_sigterm_handler()
+notes = []
+hold_stop_requests(lambda: notes.append(1))
+for sig in HELD_SIGNALS:
+    os.kill(os.getpid(), sig)  # delivered before os.kill returns to Python: the handler runs here
+print("held", len(notes))
+hold_stop_requests(None)
+try:
+    os.kill(os.getpid(), signal.SIGTERM)
+    print("not stopped")
+except KeyboardInterrupt:
+    print("stopped")
+"""
+
+
+def test_a_held_stop_request_only_calls_the_note_and_the_next_one_stops():
+    """The finishing clean-up holds Ctrl-C, SIGTERM and SIGHUP back by one assignment
+    (``hold_stop_requests``), not by swapping handlers, which lost a SIGTERM already pending."""
+    p = subprocess.run([sys.executable, "-c", _HOLD_SCRIPT], capture_output=True, text=True, timeout=60, env=_env())
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["held", "3", "stopped"], p.stdout
+
+
+def test_a_stopping_worker_is_killed_by_pid_only_while_the_pid_is_still_that_process():
+    """What bounds a stop when Ray cannot kill its workers (a group SIGTERM took the GCS): the driver sends
+    SIGKILL itself, by pid, and only to the process the worker's hello named (its start time), never to a
+    process that reused the pid."""
+    from sweep.processes import kill_if_same, process_identity
+
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+    try:
+        identity = process_identity(child.pid)
+        assert identity
+        boot, _, start = identity.rpartition(":")
+        assert not kill_if_same(child.pid, f"{boot}:{int(start) + 1}")  # a pid reused by a later process
+        assert not kill_if_same(child.pid, "")  # a worker that could not read its own identity
+        assert child.poll() is None
+        assert kill_if_same(child.pid, identity)
+        assert child.wait(timeout=30) == -signal.SIGKILL
+        assert not kill_if_same(child.pid, identity)  # gone
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+
+
 # ------------------------------------------------------------------------- the embedded Ray
 
 
@@ -549,6 +598,7 @@ def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_si
     4. Beside a live head that ``ray start`` left on the machine, ``sweep run`` starts a Ray of its
        own; before, it joined the head.  Its dashboard agent takes a free port at once, though port 52365,
        which every Ray asks for, is taken; before, the agent retried it for 3.4 s, and ray.init waited.
+    5. A SIGTERM once every trial is done is not an interruption (exit 0, parent FINISHED).
     """
     assert embedded_ray_options()["address"] == "local"
     shutil.copy(_mlflow_template, tmp_path / "mlflow.db")
@@ -577,9 +627,17 @@ def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_si
             live = tmp_path / "live.yaml"
             live.write_text(TINY.format(name="beside-a-live-head"))
             with _agent_port_taken():
-                p = subprocess.run(_sweep_cmd(live, uri), env=env, cwd=tmp_path, capture_output=True, text=True,
-                                   timeout=240)  # fmt: skip
-            assert p.returncode == 0, p.stderr
+                p = subprocess.Popen(_sweep_cmd(live, uri), env=env, cwd=tmp_path, text=True,
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT)  # fmt: skip
+                seen: list[str] = []
+                _read_until(p, "1/1 done", seen)
+                # 5. A stop request once every trial is done (here, while Ray shuts down or the parent is
+                # closed): the sweep is complete and says so; before, it left the parent RUNNING, or KILLED.
+                p.send_signal(signal.SIGTERM)
+                told = "".join(seen) + p.communicate(timeout=240)[0]
+            assert p.returncode == 0, told
+            assert "sweep run: interrupted" not in told
+            assert _parent_status(uri, "beside-a-live-head") == "FINISHED"
             assert not [f for f in os.listdir(logs) if f.startswith("python-core-driver")], "the sweep joined the head"
             agents = [a for a in (ray_tmp / "ray").glob("session_2*/logs/dashboard_agent.log") if a.parent != logs]
             assert len(agents) == 1 and "Dashboard agent http address" in agents[0].read_text(), agents
