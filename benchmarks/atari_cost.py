@@ -44,11 +44,18 @@ TAIL = 100
 CORES = (64, 256, 1024)
 
 
-def predicted_steps(lengths: np.ndarray, episodes: int, max_steps: float | None, diverged: bool) -> float:
-    """One long trial's agent steps from a short trial's episode lengths (module docstring)."""
+def predicted_steps(
+    lengths: np.ndarray, episodes: int, max_steps: float | None, diverged: bool, taken: float | None = None
+) -> float:
+    """One long trial's agent steps from a short trial's episode lengths (module docstring).
+
+    ``taken``: the steps a diverged trial took, its partial last episode included (the ``steps``
+    metric); without it, the steps of its whole episodes."""
     lengths = np.asarray(lengths, dtype=float)
-    if diverged or lengths.size == 0:
-        return float(lengths.sum())
+    if diverged:
+        return float(taken) if taken is not None else float(lengths.sum())
+    if lengths.size == 0:
+        return 0.0
     if episodes <= lengths.size:
         steps = float(lengths[:episodes].sum())
     else:
@@ -108,11 +115,12 @@ def main(argv: list[str] | None = None) -> int:
 
     per_game: dict[str, list[tuple[float, float, float, bool]]] = collections.defaultdict(list)
 
-    def add(game: str, lengths: np.ndarray, diverged: bool, rate: float) -> None:
+    def add(game: str, lengths: np.ndarray, diverged: bool, seconds: float, taken: float) -> None:
         if not is_atari(game) or game not in trials_per_game:
             return
         tail = float(lengths[-TAIL:].mean()) if lengths.size else float("nan")
-        per_game[game].append((predicted_steps(lengths, first.episodes, max_steps, diverged), rate, tail, diverged))
+        steps = predicted_steps(lengths, first.episodes, max_steps, diverged, taken)
+        per_game[game].append((steps, (taken, seconds), tail, diverged))
 
     # The store's runs and the carried ones, merged as sweep report merges them: a key in both must carry the
     # same numbers, and its store run is the one used.
@@ -134,14 +142,19 @@ def main(argv: list[str] | None = None) -> int:
     episodes = dict(tuple(curves.groupby("key"))) if curves is not None else {}
     no_curve = 0
     for row, carried_row in zip(fin.to_dict("records"), from_files, strict=True):
-        if carried_row and row[key] not in episodes:
+        diverged = row.get("tags.outcome") == "diverged"
+        # A trial that diverged in its first episode has no episode to write to curves.csv.gz, and it counts:
+        # leaving such trials out made Seaquest's diverged fraction 4 of 52 instead of 12 of 60.
+        if carried_row and row[key] not in episodes and not diverged:
             no_curve += 1
             continue
-        curve = episodes[row[key]] if carried_row else tr.read_curve(row["run_id"])
+        if carried_row:
+            lengths = np.asarray(episodes[row[key]]["length"], dtype=float) if row[key] in episodes else np.zeros(0)
+        else:
+            lengths = np.asarray(tr.read_curve(row["run_id"])["length"], dtype=float)
         seconds = row.get("metrics.seconds")  # absent from a trials.csv older than the column
-        rate = row["metrics.steps"] / seconds if seconds and not pd.isna(seconds) else float("nan")
-        lengths = np.asarray(curve["length"], dtype=float)
-        add(str(row.get("params.env_id", "")), lengths, row.get("tags.outcome") == "diverged", rate)
+        seconds = float(seconds) if seconds and not pd.isna(seconds) else float("nan")
+        add(str(row.get("params.env_id", "")), lengths, diverged, seconds, float(row["metrics.steps"]))
     if no_curve:
         print(f"note: {no_curve} carried trials have no episodes in a curves.csv.gz and are left out", file=sys.stderr)
     if not per_game:
@@ -155,8 +168,10 @@ def main(argv: list[str] | None = None) -> int:
     for game in sorted(per_game):
         p = per_game[game]
         steps = float(np.mean([x[0] for x in p]))
-        timed = [x[1] for x in p if not np.isnan(x[1])]
-        rate = float(np.mean(timed)) if timed else float("nan")  # NaN: only carried trials, which hold no time
+        timed = [x[1] for x in p if not np.isnan(x[1][1])]
+        # Steps over seconds, summed: the mean of per-trial rates weighted short trials (a trial that diverged
+        # in its first episodes, mostly start-up) as much as long ones, and read Seaquest's 574 as 687.
+        rate = sum(t for t, _ in timed) / sum(x for _, x in timed) if timed else float("nan")  # NaN: no time held
         hours = trials_per_game[game] * steps / rate / 3600
         if timed:
             total_hours += hours

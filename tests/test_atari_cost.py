@@ -47,16 +47,23 @@ def test_more_episodes_run_at_the_last_episodes_length_and_a_frame_budget_stops_
     assert predicted_steps(lengths, 10, None, True) == 80  # a diverged trial stops where it stopped
 
 
-def _plant(make_sweep_store, label: str):
+# Seaquest's trial 1 in _plant(..., early_divergence=True): diverged 77 steps into its first episode, at
+# 100 steps per second (the others run at 1,000).
+EARLY_STEPS, EARLY_SECONDS = 77, 0.77
+
+
+def _plant(make_sweep_store, label: str, early_divergence: bool = False):
     """The short sweep's trials, finished in a new store as a sweep logs them; returns (uri, spec)."""
     uri, tr, spec, exp, parent = make_sweep_store(label, SHORT)
     for t in spec.trials:
         lengths = _lengths(t.config.env_id, t.index)
+        outcome, steps, seconds = "completed", int(lengths.sum()), lengths.sum() / 1000.0
+        if early_divergence and t.config.env_id == "ALE/Seaquest-v5" and t.index == 1:
+            lengths, outcome, steps, seconds = np.zeros(0, dtype=np.int64), "diverged", EARLY_STEPS, EARLY_SECONDS
         result = TrialResult(
-            config=t.config, outcome="completed", episode_returns=np.ones(lengths.size), episode_lengths=lengths,
-            eval_returns=np.zeros(0), eval_lengths=np.zeros(0, dtype=np.int64), steps=int(lengths.sum()),
-            seconds=lengths.sum() / 1000.0, path="atari", n_features=569_856_000,
-            extra={"frames": 5 * int(lengths.sum())},
+            config=t.config, outcome=outcome, episode_returns=np.ones(lengths.size), episode_lengths=lengths,
+            eval_returns=np.zeros(0), eval_lengths=np.zeros(0, dtype=np.int64), steps=steps,
+            seconds=seconds, path="atari", n_features=569_856_000, extra={"frames": 5 * steps},
         )  # fmt: skip
         run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
         tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind, every=50)
@@ -143,3 +150,35 @@ def test_trials_carried_from_a_committed_report_give_the_stores_table(
     # With --trials-csv, --from must be the file that validates the rows.
     assert main([*argv[:2], spec.name, *argv[3:], "--tracking-uri", empty]) == 2
     assert "give the short sweep's file" in capsys.readouterr().err
+
+
+def test_a_trial_that_diverged_before_its_first_episode_ended_counts_at_the_steps_it_took(
+    make_sweep_store, _mlflow_template, tmp_path
+):
+    """Such a trial has no episode in curves.csv.gz; it was left out of the carried table, which made
+    Seaquest's diverged fraction 4 of 52 instead of 12 of 60.  The rate is steps over seconds, summed."""
+    from sweep.report.build import make_report
+
+    uri, spec = _plant(make_sweep_store, "atari-cost-early", early_divergence=True)
+    (tmp_path / "short.yaml").write_text(SHORT)
+    (tmp_path / "long.yaml").write_text(LONG)
+    make_report(spec.name, uri, tmp_path / "report", random_episodes=0, figures=False)
+    shutil.copy(_mlflow_template, tmp_path / "empty.db")
+    tables = {}
+    for source, argv in {
+        "store": ["--from", spec.name, "--tracking-uri", uri],
+        "carried": ["--from", str(tmp_path / "short.yaml"), "--trials-csv", str(tmp_path / "report" / "trials.csv"),
+                    "--tracking-uri", f"sqlite:///{tmp_path / 'empty.db'}"],
+    }.items():  # fmt: skip
+        out = tmp_path / f"{source}.csv"
+        assert main([str(tmp_path / "long.yaml"), *argv, "--out", str(out)]) == 0
+        tables[source] = {r["game"]: r for r in csv.DictReader(out.open())}
+    assert tables["carried"] == tables["store"]
+    row = tables["store"]["ALE/Seaquest-v5"]
+    assert (row["short_trials"], row["diverged_fraction"]) == ("2", "0.500")
+    kept = _lengths("ALE/Seaquest-v5", 0)
+    each = [kept.sum() + (1000 - kept.size) * kept[-TAIL:].mean(), EARLY_STEPS]
+    assert float(row["predicted_steps_per_trial"]) == pytest.approx(np.mean(each), rel=1e-3)
+    rate = (kept.sum() + EARLY_STEPS) / (kept.sum() / 1000.0 + EARLY_SECONDS)  # not (1000 + 100) / 2
+    assert row["agent_steps_per_second"] == f"{rate:.0f}"
+    assert float(row["frames_per_episode"]) == pytest.approx(5 * kept[-TAIL:].mean(), abs=0.5)
