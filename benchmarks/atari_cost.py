@@ -12,7 +12,8 @@ game: its own episodes (``curve.csv``) as they ran, then, for each further episo
 asks for, the mean length of its last ``TAIL`` episodes.  A long sweep with a frame budget
 (``max_frames``) stops there.  A trial that diverged is counted at the steps it took (the learner
 stops).  The prediction per game is the mean over the short sweep's trials of that game, times the
-long sweep's trials of that game; agent steps per second are the short trials' own, per game.
+long sweep's trials of that game; agent steps per second are the short trials' own, per game (their
+steps over their seconds, both summed).
 
 A short sweep run over several machines is in no one store: ``--trials-csv`` carries in the trials of
 committed reports, as ``sweep report --trials-csv`` does (``sweep.report.carried``; ``--from`` is then
