@@ -119,55 +119,71 @@ def _verdict(t: float, p: float, level: float, than: str) -> str:
 
 
 def plot_learning_curves(table: pd.DataFrame, random_scores: dict[str, np.ndarray], path: Path, name: str) -> Path:
-    """One panel per game: each configuration's curve (colour: method, line style: m, marker: alpha), random play
-    dashed."""
+    """A panel per game (row) and table size m (column): each method's curve per alpha, random play dashed.
+
+    Colour and line style are the method's (``style``), and a larger alpha is a deeper shade of it, so that
+    one panel holds a few curves that read apart.  One panel per game held every configuration (30 curves
+    in the alpha sweep), told apart only by marker and line style.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgb
+    from matplotlib.lines import Line2D
 
     games = sorted(table["env_id"].unique(), key=game_name)
-    cols = min(len(games), 3)
-    rows = -(-len(games) // cols)
-    n_labels = table.groupby(["hashing", "m", "alpha"]).ngroups + 1  # + random play
-    ncol = min(n_labels, 4)
-    # The legend sits under the panels and is sized in inches, so that one game's panel with 16 curves
-    # (the alpha sweep's first trials) is as wide as its legend and its title, and the legend clears the axis
-    # label: a label such as "tug-of-war m=20000 α=0.01" takes about 2.3 in at 7 pt.
-    legend_height = 0.16 * -(-n_labels // ncol) + 0.15
-    width = max(4.2 * cols, 2.3 * ncol)
-    # The title wraps to the figure's width (about 11 characters an inch at 10 pt): one game's panel alone
-    # is narrower than the title on one line, whose ends were cut off.
-    title = textwrap.fill(
-        f"{name}: learning curves (each point: the episodes that ended in its frame bin)", int(width * 11)
-    )
-    title_height = 0.2 * (title.count("\n") + 1) + 0.15
-    height = 3.2 * rows + legend_height + title_height + 0.05
-    fig, axes = plt.subplots(rows, cols, figsize=(width, height), squeeze=False)
     sizes = sorted(table["m"].unique())
-    alphas = sorted(table["alpha"].unique())
-    dashes = ["-", "--", ":", "-."]
-    markers = ["o", "s", "^", "v", "D", "x", "+", "*"]  # alpha: curves of one method and m differ by it alone
-    for ax, env_id in zip(axes.flat, games, strict=False):
-        g = table[table["env_id"] == env_id]
-        for (h, m, a), c in g.groupby(["hashing", "m", "alpha"], sort=True):
-            ax.plot(c["frames"] / 1e6, c["score_mean"], color=style.colour(h),
-                    linestyle=dashes[sizes.index(m) % len(dashes)], lw=1.2,
-                    marker=markers[alphas.index(a) % len(markers)], markersize=3, markevery=max(len(c) // 8, 1),
-                    label=f"{style.method_label(h)} m={m} α={a:g}")  # fmt: skip
+    methods = style.method_order(table["hashing"].unique())
+    alphas = {h: sorted(table.loc[table["hashing"] == h, "alpha"].unique()) for h in methods}
+
+    def shade(h: str, a: float) -> tuple[float, float, float]:
+        # From 35% of the method's colour (the rest white) at its smallest alpha to the full colour at its largest.
+        k = alphas[h].index(a)
+        t = 1.0 if len(alphas[h]) == 1 else 0.35 + 0.65 * k / (len(alphas[h]) - 1)
+        return tuple(1 - t * (1 - c) for c in to_rgb(style.colour(h)))
+
+    cols, rows = len(sizes), len(games)
+    entries = [(h, a) for h in methods for a in alphas[h]]
+    ncol = min(len(entries) + 1, 6)
+    legend_height = 0.17 * -(-(len(entries) + 1) // ncol) + 0.15
+    width = max(3.3 * cols, 1.9 * ncol)
+    title = textwrap.fill(
+        f"{name}: learning curves (each point: the episodes that ended in its frame bin; deeper shade: larger α)",
+        int(width * 11),
+    )
+    title_height = 0.18 * (title.count("\n") + 1) + 0.06
+    height = 2.6 * rows + legend_height + title_height + 0.05
+    fig, axes = plt.subplots(rows, cols, figsize=(width, height), squeeze=False, sharex=True)
+    for r, env_id in enumerate(games):
         rand = random_scores.get(env_id)
-        if rand is not None and len(rand):
-            ax.axhline(float(np.mean(rand)), color="0.35", linestyle=(0, (4, 3)), lw=1.0, label="random play")
-        ax.set_title(game_name(env_id), fontsize=10)
-        ax.set_xlabel("emulator frames (millions)")
-        ax.set_ylabel("score (mean over trials)")
-        ax.grid(alpha=0.3)
-    for ax in list(axes.flat)[len(games) :]:
-        ax.set_visible(False)
-    handles, labels = axes.flat[0].get_legend_handles_labels()
+        for c, m in enumerate(sizes):
+            ax = axes[r, c]
+            g = table[(table["env_id"] == env_id) & (table["m"] == m)]
+            for (h, a), curve in g.groupby(["hashing", "alpha"], sort=True):
+                ax.plot(curve["frames"] / 1e6, curve["score_mean"], color=shade(h, a), lw=1.3,
+                        linestyle=style.METHOD_LINESTYLES.get(h, "-"), marker=style.METHOD_MARKERS.get(h, "o"),
+                        markersize=2.5, markevery=max(len(curve) // 6, 1))  # fmt: skip
+            if rand is not None and len(rand):
+                ax.axhline(float(np.mean(rand)), color="0.35", linestyle=(0, (4, 3)), lw=1.0)
+            ax.set_title(f"{game_name(env_id)}, m = {m:,}", fontsize=9)
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=8)
+            if c == 0:
+                ax.set_ylabel("score (mean over trials)", fontsize=8)
+            if r == rows - 1:
+                ax.set_xlabel("emulator frames (millions)", fontsize=8)
+    handles = [
+        Line2D([], [], color=shade(h, a), lw=1.3, linestyle=style.METHOD_LINESTYLES.get(h, "-"),
+               marker=style.METHOD_MARKERS.get(h, "o"), markersize=3)
+        for h, a in entries
+    ]  # fmt: skip
+    labels = [f"{style.method_label(h)} α={a:g}" for h, a in entries]
+    handles.append(Line2D([], [], color="0.35", linestyle=(0, (4, 3)), lw=1.0))
+    labels.append("random play")
     fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=7, frameon=False)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout(rect=(0, legend_height / height, 1, 1 - title_height / height))
+    fig.tight_layout(rect=(0, legend_height / height, 1, 1))  # tight_layout makes room for the suptitle itself
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
