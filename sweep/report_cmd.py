@@ -74,6 +74,17 @@ def add_parser(subparsers) -> None:
         ),
     )
     p.add_argument(
+        "--alpha-from",
+        default=None,
+        metavar="SOURCE",
+        help=(
+            "Atari: the alpha per (hashing, m) of Figure 3 and the Welch counts, instead of the best on this "
+            "sweep's own trials: 'paper' (the paper's: standard 0.01, 0.05, 0.2 at m = 1,000, 5,000, 20,000; "
+            "tug-of-war 0.5), or the alpha_selection.csv of an alpha sweep's report (its selected rows).  "
+            "Writes DIR/alpha_pairing.csv, and logs under report/alpha-from-paper or report/alpha-from-file"
+        ),
+    )
+    p.add_argument(
         "--trials-csv",
         action="append",
         default=[],
@@ -128,6 +139,15 @@ def main(args: argparse.Namespace) -> int:
     if args.random_episodes is not None and args.random_episodes < 0:
         print(f"sweep report: --random-episodes: must be 0 or more; got {args.random_episodes}", file=sys.stderr)
         return 2
+    alphas = None
+    if args.alpha_from is not None:
+        from sweep.report.atari import alpha_pairing
+
+        try:
+            alphas = alpha_pairing(args.alpha_from)
+        except ValueError as err:
+            print(f"sweep report: --alpha-from: {err}", file=sys.stderr)
+            return 2
     uri = tracking_uri_or_fail(args.tracking_uri)
     db = sqlite_path(uri)
     carried = curves = None
@@ -163,6 +183,8 @@ def main(args: argparse.Namespace) -> int:
                 carried_curves=curves,
                 figures=args.figures,
                 kept_dir=Path(out),  # the last report's random play, reused where drawn alike
+                alphas=alphas,
+                alphas_source=args.alpha_from or "",
             )
             rep.files, replaced = publish(Path(staging), Path(out), rep.files)
             rep.notes += replaced
@@ -205,9 +227,10 @@ def main(args: argparse.Namespace) -> int:
                 print(f"random agent on {env_id}: {level:.1f} steps (mean of 500 episodes)")
         if not rep.welch.empty:
             games = rep.scores["game"].nunique()
+            at = f", at the alphas of --alpha-from {args.alpha_from}" if args.alpha_from else ""
             print(
-                f"\nAtari (Sec. 4.2.2), {games} games: games where the method is better / worse than the baseline, "
-                "two-tailed Welch test at 99%"
+                f"\nAtari (Sec. 4.2.2), {games} games{at}: games where the method is better / worse than the "
+                "baseline, two-tailed Welch test at 99%"
             )
             print(rep.welch.to_string(index=False))
             mean_z = rep.scores.groupby(["hashing", "m", "alpha"])["z"].agg(["mean", "count"])

@@ -335,7 +335,8 @@ ALPHA_SCORES = {
 ALPHA_DIVERGED = ("Freeway", "standard", 0.5, 1)
 
 
-def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_path, tracking_uri):
+def _plant_alpha_sweep(tracking_uri: str):
+    """ALPHA_SWEEP's trials with ALPHA_SCORES, logged as a sweep logs them; returns (spec, parent run id)."""
     spec = parse_spec(ALPHA_SWEEP)
     tr = Tracking(tracking_uri)
     exp = tr.experiment_id(spec.name)
@@ -346,6 +347,11 @@ def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_p
         result = _result(c, ALPHA_SCORES[cell][t.index], (*cell, t.index) == ALPHA_DIVERGED)
         run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
         tr.finish_trial(run_id, spec.name, t, result, 1, spec.feature_kind, every=300)
+    return spec, parent
+
+
+def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_path, tracking_uri):
+    spec, _ = _plant_alpha_sweep(tracking_uri)
     rep = make_report(spec.name, tracking_uri, tmp_path / "out", random_episodes=0, figures=False)
 
     # Independently: z over all four configurations of each game, then the mean over games.
@@ -374,6 +380,52 @@ def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_p
         tow, std = ALPHA_SCORES[(game, "tug_of_war", 0.5)], ALPHA_SCORES[(game, "standard", 0.1)]
         (p,) = rep.welch_games[rep.welch_games["game"] == game]["p_value"]
         assert p == pytest.approx(stats.ttest_ind(tow, std, equal_var=False).pvalue)
+
+
+def test_alpha_from_judges_the_methods_at_given_alphas_not_at_the_best_on_the_same_trials(
+    tmp_path, tracking_uri, capsys
+):
+    """``--alpha-from``: the comparison at the alphas an alpha sweep selected (its alpha_selection.csv) or at
+    the paper's, as the paper judged its methods on trials the alpha was not chosen on."""
+    spec, parent = _plant_alpha_sweep(tracking_uri)
+    chosen = tmp_path / "alpha_selection.csv"  # against this sweep's own best: standard 0.1, tug-of-war 0.5
+    pd.DataFrame(
+        {"hashing": ["standard", "standard", "tug_of_war", "tug_of_war"], "m": 1000, "alpha": [0.1, 0.5, 0.1, 0.5],
+         "selected": [False, True, True, False]}
+    ).to_csv(chosen, index=False)  # fmt: skip
+    out = tmp_path / "given"
+    argv = ["report", spec.name, "--tracking-uri", tracking_uri, "--random-episodes", "0", "--no-figures"]
+    assert main([*argv, "--out", str(out), "--alpha-from", str(chosen)]) == 0
+    assert "at the alphas of --alpha-from" in capsys.readouterr().out
+    pairing = pd.read_csv(out / "alpha_pairing.csv")
+    assert pairing[["hashing", "m", "alpha", "trials"]].values.tolist() == [
+        ["standard", 1000, 0.5, 4],
+        ["tug_of_war", 1000, 0.1, 4],
+    ]
+    assert not (out / "alpha_selection.csv").exists()  # nothing selected on these trials
+    games = pd.read_csv(out / "welch_games.csv")
+    assert set(games["method_alpha"]) == {0.1} and set(games["baseline_alpha"]) == {0.5}
+    for game in ("Pong", "Freeway"):
+        tow, std = ALPHA_SCORES[(game, "tug_of_war", 0.1)], ALPHA_SCORES[(game, "standard", 0.5)]
+        (p,) = games[games["game"] == game]["p_value"]
+        assert p == pytest.approx(stats.ttest_ind(tow, std, equal_var=False).pvalue)
+    logged = {f.path for f in Tracking(tracking_uri).client.list_artifacts(parent, "report/alpha-from-file")}
+    assert "report/alpha-from-file/welch.csv" in logged
+    # The paper's pairing at m = 1,000: standard 0.01, which this sweep did not run, and tug-of-war 0.5.
+    paper = tmp_path / "paper"
+    assert main([*argv, "--out", str(paper), "--alpha-from", "paper"]) == 0
+    printed = capsys.readouterr().out
+    assert "standard, m=1000: alpha 0.01 (--alpha-from paper) was not run; left out" in printed
+    assert pd.read_csv(paper / "alpha_pairing.csv")[["hashing", "alpha"]].values.tolist() == [["tug_of_war", 0.5]]
+    # Refused before any work, naming the option: no output directory is made.
+    for bad, said in (
+        (tmp_path / "none.csv", "no such file"),
+        (out / "welch.csv", "no column alpha, hashing, selected"),
+    ):
+        assert main([*argv, "--out", str(tmp_path / "refused"), "--alpha-from", str(bad)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("sweep report: --alpha-from: ") and said in err, err
+        assert not (tmp_path / "refused").exists()
 
 
 # ------------------------------------------------ dependent_sign: a third method in the cross-game analysis

@@ -28,6 +28,7 @@ __all__ = [
     "game_name",
     "normalized_scores",
     "atari_alpha_selection",
+    "alpha_pairing",
     "score_distribution",
     "welch_counts",
     "plot_score_distribution",
@@ -111,6 +112,44 @@ def normalized_scores(trials: pd.DataFrame) -> pd.DataFrame:
             z[pos[ok]] = (s[ok] - lo) / (hi - lo)
     out["z"] = z
     return out.sort_values(["game", "hashing", "m", "alpha"]).reset_index(drop=True)
+
+
+def alpha_pairing(source: str | Path) -> dict[tuple[str, int], float]:
+    """``sweep report --alpha-from``: the alpha per (hashing, m) that the cross-game analysis uses, given
+    rather than selected on the report's own trials.
+
+    ``paper``: ``PAPER_ALPHAS``.  Otherwise an ``alpha_selection.csv`` that an alpha sweep's report wrote:
+    its ``selected`` rows.  So that a comparison is judged on trials its alpha was not chosen on, as the
+    paper chose its alpha on the training games' sweep and compared the methods on new trials.
+
+    :raises ValueError: naming what is wrong with ``source``.
+    """
+    if str(source) == "paper":
+        return dict(PAPER_ALPHAS)
+    path = Path(source)
+    if not path.is_file():
+        raise ValueError(f"{source}: no such file; give 'paper' or an alpha_selection.csv")
+    try:
+        table = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise ValueError(f"{source}: not a CSV ({str(err).strip()[:120]})") from None
+    missing = {"hashing", "m", "alpha", "selected"} - set(table.columns)
+    if missing:
+        raise ValueError(
+            f"{source}: no column {', '.join(sorted(missing))}; an alpha_selection.csv has hashing, m, alpha, selected"
+        )
+    chosen = table[table["selected"].astype(str).str.lower() == "true"]
+    if chosen.empty:
+        raise ValueError(f"{source}: no row is selected")
+    twice = chosen[chosen.duplicated(["hashing", "m"], keep=False)]
+    if not twice.empty:
+        h, m = twice.iloc[0][["hashing", "m"]]
+        raise ValueError(f"{source}: more than one alpha is selected for {h}, m={m}")
+    try:
+        rows = zip(chosen["hashing"], chosen["m"], chosen["alpha"], strict=True)
+        return {(str(h), int(m)): float(a) for h, m, a in rows}
+    except ValueError as err:
+        raise ValueError(f"{source}: a selected row's m or alpha is not a number ({err})") from None
 
 
 def atari_alpha_selection(scores: pd.DataFrame) -> pd.DataFrame:

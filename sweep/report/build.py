@@ -91,6 +91,8 @@ def make_report(
     carried_curves: pd.DataFrame | None = None,
     figures: bool = True,
     kept_dir: str | Path | None = None,
+    alphas: dict[tuple[str, int], float] | None = None,
+    alphas_source: str = "",
 ) -> Report:
     """Write the report of sweep ``name`` to ``out_dir`` and log every file on its parent run (``report/``).
 
@@ -127,6 +129,10 @@ def make_report(
     ``carried_curves``: the episodes of carried Atari trials (``sweep.report.carried.carried_curves``).
     ``figures`` False writes and logs every CSV above and none of the figures (a large sweep's report then
     takes seconds instead of a minute of drawing).
+    ``alphas``: the alpha per (hashing, m) of the Atari cross-game analysis (``atari.alpha_pairing``, from
+    ``alphas_source``), instead of a selection on these trials; written to ``alpha_pairing.csv``, and the
+    files are logged under ``report/alpha-from-paper`` or ``report/alpha-from-file``, so that they do not
+    replace the default report's.
     """
     runs, exp = _trial_runs(uri, name, carried)
     table = summarize(runs)
@@ -163,12 +169,13 @@ def make_report(
         _figure2_outputs(rep, runs, env_ids, trials, out, diverged_at_cap, include_incomplete, planned)
     atari = trials[trials["env_id"].map(is_atari)]
     if not atari.empty:
-        _atari_outputs(rep, runs, env_ids, atari, out)
+        _atari_outputs(rep, runs, env_ids, atari, out, alphas, alphas_source)
         kept = Path(kept_dir) if kept_dir is not None else out
         _atari_learning(rep, runs, atari, out, kept, tracking, random_episodes, carried_curves)
     if rep.parent_run_id is not None:
+        where = "report" if alphas is None else f"report/alpha-from-{'paper' if alphas_source == 'paper' else 'file'}"
         for f in files:
-            tracking.log_artifact(rep.parent_run_id, str(f), "report")
+            tracking.log_artifact(rep.parent_run_id, str(f), where)
     return rep
 
 
@@ -267,14 +274,27 @@ def _figure2_outputs(
         rep.notes.append(f"Figure 2, {r.env_id}, {r.hashing}, m={r.m}: no point, {r.note} (alphas {r.alphas})")
 
 
-def _atari_outputs(rep: Report, runs: pd.DataFrame, env_ids: pd.Series, atari: pd.DataFrame, out: Path) -> None:
-    """Figure 3 and the Welch counts (Sec. 4.2.2), at each (hashing, m)'s selected alpha when several ran."""
+def _atari_outputs(
+    rep: Report,
+    runs: pd.DataFrame,
+    env_ids: pd.Series,
+    atari: pd.DataFrame,
+    out: Path,
+    alphas: dict[tuple[str, int], float] | None = None,
+    alphas_source: str = "",
+) -> None:
+    """Figure 3 and the Welch counts (Sec. 4.2.2): at the given alpha of each (hashing, m) (``alphas``), or
+    else at each (hashing, m)'s selected alpha when several ran."""
     files = rep.files
     pooled = pooled_settings(runs, env_ids.map(is_atari))
     if pooled:
         rep.notes.append(f"the Atari analysis pools runs whose {', '.join(pooled)} differ")
+    if alphas is not None:
+        atari = _paired(rep, atari, out, alphas, alphas_source)
+        if atari.empty:
+            return
     scores = normalized_scores(atari)
-    if scores.groupby(["game", "hashing", "m"])["alpha"].nunique().max() > 1:
+    if alphas is None and scores.groupby(["game", "hashing", "m"])["alpha"].nunique().max() > 1:
         rep.alpha_selection = atari_alpha_selection(scores)
         files += _write_csvs(out, {"alpha_selection.csv": rep.alpha_selection})
         chosen = rep.alpha_selection[rep.alpha_selection["selected"]][["hashing", "m", "alpha"]]
@@ -297,6 +317,29 @@ def _atari_outputs(rep: Report, runs: pd.DataFrame, env_ids: pd.Series, atari: p
     )
     fine = score_distribution(scores, np.linspace(0.0, 1.0, 1001))  # the figure's steps within 0.001 of z
     rep.draw(plot_score_distribution, fine, scores["game"].nunique(), out / "score_distribution.png", rep.name)
+
+
+def _paired(
+    rep: Report, atari: pd.DataFrame, out: Path, alphas: dict[tuple[str, int], float], source: str
+) -> pd.DataFrame:
+    """The Atari trials at the given alpha of each (hashing, m); ``alpha_pairing.csv`` says what was used."""
+    rows = []
+    ran = atari.groupby(["hashing", "m"])["alpha"].apply(set).to_dict()
+    for (h, m), tried in sorted(ran.items()):
+        a = alphas.get((h, int(m)))
+        if a is None:
+            rep.notes.append(f"Atari, {h}, m={m}: --alpha-from {source} gives no alpha; left out")
+        elif a not in tried:
+            rep.notes.append(f"Atari, {h}, m={m}: alpha {a:g} (--alpha-from {source}) was not run; left out")
+        else:
+            trials = int(((atari["hashing"] == h) & (atari["m"] == m) & (atari["alpha"] == a)).sum())
+            rows.append({"hashing": h, "m": int(m), "alpha": a, "source": source, "trials": trials})
+    pairing = pd.DataFrame(rows, columns=["hashing", "m", "alpha", "source", "trials"])
+    rep.files += _write_csvs(out, {"alpha_pairing.csv": pairing})
+    if pairing.empty:
+        rep.notes.append(f"Atari: no (hashing, m) was run at the alpha --alpha-from {source} gives; no Figure 3")
+        return atari.iloc[0:0]
+    return atari.merge(pairing[["hashing", "m", "alpha"]], on=["hashing", "m", "alpha"])
 
 
 def _atari_learning(
