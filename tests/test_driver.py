@@ -938,13 +938,17 @@ def test_an_interrupt_counts_what_the_store_holds(ray_local, tracking_uri, monke
     def interrupt(driver):
         # The store, not the worker's status reply, says a trial of the unit is FINISHED: under load
         # (~70) the status reply came later than the unit's last trial, and the interrupt never came.
-        units = [{t.key for t, _, _ in s.unit} for s in driver.slots if s.unit_ref is not None and len(s.unit) >= 2]
-        if units and set(_finished_per_key(tracking_uri, "count")) & set.union(*units):
+        # Either says so: the worker's status reply, or the store (once, under a load of 2 test processes beside
+        # a sweep, a whole sweep ran out before the store check saw a trial of a unit of several).
+        slots = [s for s in driver.slots if s.unit_ref is not None and len(s.unit) >= 2]
+        units = [{t.key for t, _, _ in s.unit} for s in slots]
+        done = {k for s in slots for k in s.status.get("done", ())}
+        if units and (done | set(_finished_per_key(tracking_uri, "count"))) & set.union(*units):
             os.kill(os.getpid(), signal.SIGINT)
 
     out = io.StringIO()
     stats = _driver(spec, tracking_uri, out=out, summary_out=out, on_tick=interrupt, max_concurrent=1).run()
-    assert stats.interrupted and stats.exit_code == 130
+    assert stats.interrupted and stats.exit_code == 130, out.getvalue()
     held = sum(_finished_per_key(tracking_uri, "count").values())
     assert 1 <= held < len(spec.trials)
     assert stats.finished == held
