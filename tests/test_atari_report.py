@@ -352,7 +352,8 @@ def _plant_alpha_sweep(tracking_uri: str):
 
 def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_path, tracking_uri):
     spec, _ = _plant_alpha_sweep(tracking_uri)
-    rep = make_report(spec.name, tracking_uri, tmp_path / "out", random_episodes=0, figures=False)
+    rep = make_report(spec.name, tracking_uri, tmp_path / "out", random_episodes=0)
+    assert (tmp_path / "out" / "alpha_selection.png").stat().st_size > 20_000  # the rule, drawn
 
     # Independently: z over all four configurations of each game, then the mean over games.
     means = {k: np.mean(v) for k, v in ALPHA_SCORES.items()}

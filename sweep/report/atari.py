@@ -32,6 +32,7 @@ __all__ = [
     "score_distribution",
     "welch_counts",
     "plot_score_distribution",
+    "plot_alpha_selection",
 ]
 
 PAPER_ALPHAS: dict[tuple[str, int], float] = {
@@ -364,6 +365,56 @@ def plot_score_distribution(distribution: pd.DataFrame, games: int, path: Path, 
     ax.set_title(f"{name}: inter-algorithm score distributions over {games} games\n(Sec. 4.2.2, Figure 3)", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_alpha_selection(selection: pd.DataFrame, games: int, path: Path, name: str) -> Path:
+    """The alpha sweep's rule drawn: per m, each method's mean normalised score over the games against
+    alpha (``atari_alpha_selection``), an alpha that diverged on some game as an open marker on the axis
+    floor, the selected alpha ringed, and the paper's alpha as a tick of the method's colour at the top.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sizes = sorted(selection["m"].unique())
+    methods = style.method_order(selection["hashing"].unique())
+    fig, axes = plt.subplots(1, len(sizes), figsize=(3.4 * len(sizes) + 0.4, 3.6), squeeze=False, sharey=True)
+    for ax, m in zip(axes[0], sizes, strict=True):
+        for h in methods:
+            g = selection[(selection["hashing"] == h) & (selection["m"] == m)].sort_values("alpha")
+            if g.empty:
+                continue
+            c, marker = style.colour(h), style.METHOD_MARKERS.get(h, "o")
+            ok = g[g["diverged_games"] == 0]
+            ax.plot(ok["alpha"], ok["mean_z"], color=c, marker=marker, linestyle=style.METHOD_LINESTYLES.get(h, "-"),
+                    lw=1.4, markersize=5, label=style.method_label(h))  # fmt: skip
+            bad = g[g["diverged_games"] > 0]
+            ax.scatter(bad["alpha"], np.zeros(len(bad)), marker=marker, facecolors="none", edgecolors=c, s=36, lw=1.2)
+            chosen = g[g["selected"]]
+            ax.scatter(chosen["alpha"], chosen["mean_z"], s=170, facecolors="none", edgecolors=c, lw=1.6)
+            paper = g["paper_alpha"].dropna()
+            if not paper.empty:
+                ax.plot([paper.iloc[0]], [1.0], marker="v", color=c, markersize=7, clip_on=False)
+        ax.set_xscale("log")
+        grid = sorted(selection["alpha"].unique())
+        ax.set_xticks(grid, [f"{a:g}" for a in grid])
+        ax.minorticks_off()
+        ax.set_ylim(0, 1.0)
+        ax.set_title(f"m = {m:,}", fontsize=9)
+        ax.set_xlabel("α", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=8)
+    axes[0, 0].set_ylabel(f"mean normalised score over {games} games", fontsize=8)
+    axes[0, 0].legend(fontsize=7, loc="upper left")
+    fig.suptitle(
+        f"{name}: the alpha rule (ringed: selected; open, on the floor: diverged on some game; ▼: the paper's alpha)",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -16,6 +16,7 @@ from sweep.report.atari import (
     atari_alpha_selection,
     game_name,
     normalized_scores,
+    plot_alpha_selection,
     plot_score_distribution,
     score_distribution,
     welch_counts,
@@ -297,6 +298,9 @@ def _atari_outputs(
     if alphas is None and scores.groupby(["game", "hashing", "m"])["alpha"].nunique().max() > 1:
         rep.alpha_selection = atari_alpha_selection(scores)
         files += _write_csvs(out, {"alpha_selection.csv": rep.alpha_selection})
+        rep.draw(
+            plot_alpha_selection, rep.alpha_selection, scores["game"].nunique(), out / "alpha_selection.png", rep.name
+        )
         chosen = rep.alpha_selection[rep.alpha_selection["selected"]][["hashing", "m", "alpha"]]
         for h, m in set(map(tuple, rep.alpha_selection[["hashing", "m"]].to_numpy())) - set(
             map(tuple, chosen[["hashing", "m"]].to_numpy())
