@@ -737,7 +737,7 @@ class Driver:
         would leave the parent run RUNNING and print no summary."""
         if self._shielded is not None or threading.current_thread() is not threading.main_thread():
             return
-        if all(signal.getsignal(s) is stop_signal for s in HELD_SIGNALS):  # sweep run's handler
+        if all(signal.getsignal(s) in (stop_signal, signal.SIG_IGN) for s in HELD_SIGNALS):  # sweep run's handler
             hold_stop_requests(lambda: self._print(note))
             self._shielded = {}
             return
