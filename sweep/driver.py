@@ -730,7 +730,8 @@ class Driver:
         self._stop_workers()
         running = [r for r in self.tracking.trial_runs(self._experiment_id) if r.info.status == "RUNNING"]
         n = self.tracking.mark_lost(running, "interrupted (Ctrl-C, SIGTERM or SIGHUP)", status="KILLED")
-        self._print(f"stopped; {n} unfinished trial runs marked KILLED. Run the same command again to resume.")
+        # No "run it again" here: whether anything is left to run is known in _finish (the summary's resume: line).
+        self._print(f"stopped; {n} unfinished trial runs marked KILLED.")
 
     def _shield(self, note: str = "still stopping: the runs are being closed in the store; please wait") -> None:
         """From here on a second Ctrl-C or SIGTERM only says to wait (``note``): cut short, the clean-up
