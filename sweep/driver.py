@@ -246,6 +246,7 @@ class Driver:
         self._parent_id = ""
         self._store_id: tuple[int, ...] | None = None
         self._shielded: dict[int, Any] | None = None
+        self._holding = False  # stop requests held by sweep.processes.hold_stop_requests, not by a swap
         self._claim_token = uuid.uuid4().hex
 
     # -- the whole sweep --------------------------------------------------------------------
@@ -740,18 +741,23 @@ class Driver:
             return
         if all(signal.getsignal(s) in (stop_signal, signal.SIG_IGN) for s in HELD_SIGNALS):  # sweep run's handler
             hold_stop_requests(lambda: self._print(note))
-            self._shielded = {}
+            self._holding, self._shielded = True, {}
             return
 
-        # In-process use (a notebook, the tests' own Driver.run) keeps its handlers, swapped for now.
+        # In-process use (a notebook, the tests' own Driver.run) keeps its handlers, swapped for now.  One at a
+        # time, each recorded as it is swapped: a handler that raises as the next is swapped (signal.signal runs
+        # pending ones first) leaves the ones already swapped on record, to be put back.
         def wait(signum: int, frame: Any) -> None:
             self._print(note)
 
-        self._shielded = {s: signal.signal(s, wait) for s in HELD_SIGNALS}
+        self._shielded = {}
+        for s in HELD_SIGNALS:
+            self._shielded[s] = signal.signal(s, wait)
 
     def _unshield(self) -> None:
-        if self._shielded == {}:
+        if self._holding:
             hold_stop_requests(None)
+            self._holding = False
         for s, handler in (self._shielded or {}).items():
             signal.signal(s, handler if handler is not None else signal.SIG_DFL)
         self._shielded = None

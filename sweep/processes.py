@@ -44,8 +44,8 @@ def install_sigterm_handler() -> None:
     through the same handler, so that a clean-up can hold all three back (``hold_stop_requests``)."""
     if threading.current_thread() is threading.main_thread():
         for sig in HELD_SIGNALS:
-            # A background job of a script starts with SIGINT ignored (POSIX): it stays ignored, as before.
-            if not (sig == signal.SIGINT and signal.getsignal(sig) is signal.SIG_IGN):
+            # Inherited as ignored, SIGINT (a script's background job, POSIX) and SIGHUP (nohup) stay ignored.
+            if not (sig in (signal.SIGINT, signal.SIGHUP) and signal.getsignal(sig) is signal.SIG_IGN):
                 signal.signal(sig, stop_signal)
 
 

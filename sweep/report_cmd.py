@@ -81,7 +81,8 @@ def add_parser(subparsers) -> None:
             "Atari: the alpha per (hashing, m) of Figure 3 and the Welch counts, instead of the best on this "
             "sweep's own trials: 'paper' (the paper's: standard 0.01, 0.05, 0.2 at m = 1,000, 5,000, 20,000; "
             "tug-of-war 0.5), or the alpha_selection.csv of an alpha sweep's report (its selected rows).  "
-            "Writes DIR/alpha_pairing.csv, and logs under report/alpha-from-paper or report/alpha-from-file"
+            "Writes DIR/alpha_pairing.csv (DIR defaults to reports/NAME-alpha-from-paper or -alpha-from-file), "
+            "and logs under report/alpha-from-paper or report/alpha-from-file"
         ),
     )
     p.add_argument(
@@ -166,7 +167,9 @@ def main(args: argparse.Namespace) -> int:
             return 2
         print(f"note: no MLflow database at {db}: reporting the --trials-csv trials only")
         uri = None
-    out = args.out or str(Path("reports") / slug(name))
+    # Beside the default report, not over it: the two analyses share every file name.
+    given = "" if alphas is None else ("-alpha-from-paper" if args.alpha_from == "paper" else "-alpha-from-file")
+    out = args.out or str(Path("reports") / (slug(name) + given))
     try:
         check_out_dir(Path(out))  # a link in the way is refused before any work, and nothing is made yet
         # Drawn in a private directory, then moved into --out without following links (sweep.safe_files).

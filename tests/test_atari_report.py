@@ -384,7 +384,7 @@ def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_p
 
 
 def test_alpha_from_judges_the_methods_at_given_alphas_not_at_the_best_on_the_same_trials(
-    tmp_path, tracking_uri, capsys
+    tmp_path, tracking_uri, capsys, monkeypatch
 ):
     """``--alpha-from``: the comparison at the alphas an alpha sweep selected (its alpha_selection.csv) or at
     the paper's, as the paper judged its methods on trials the alpha was not chosen on."""
@@ -412,9 +412,11 @@ def test_alpha_from_judges_the_methods_at_given_alphas_not_at_the_best_on_the_sa
         assert p == pytest.approx(stats.ttest_ind(tow, std, equal_var=False).pvalue)
     logged = {f.path for f in Tracking(tracking_uri).client.list_artifacts(parent, "report/alpha-from-file")}
     assert "report/alpha-from-file/welch.csv" in logged
-    # The paper's pairing at m = 1,000: standard 0.01, which this sweep did not run, and tug-of-war 0.5.
-    paper = tmp_path / "paper"
-    assert main([*argv, "--out", str(paper), "--alpha-from", "paper"]) == 0
+    # The paper's pairing at m = 1,000: standard 0.01, which this sweep did not run, and tug-of-war 0.5.  By
+    # default beside the default report's folder, not in it: the two analyses share every file name.
+    monkeypatch.chdir(tmp_path)
+    paper = tmp_path / "reports" / f"{spec.name}-alpha-from-paper"
+    assert main([*argv, "--alpha-from", "paper"]) == 0
     printed = capsys.readouterr().out
     assert "standard, m=1000: alpha 0.01 (--alpha-from paper) was not run; left out" in printed
     assert pd.read_csv(paper / "alpha_pairing.csv")[["hashing", "alpha"]].values.tolist() == [["tug_of_war", 0.5]]

@@ -527,14 +527,15 @@ def test_a_held_stop_request_only_calls_the_note_and_the_next_one_stops():
     p = subprocess.run([sys.executable, "-c", _HOLD_SCRIPT], capture_output=True, text=True, timeout=60, env=_env())
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == ["held", "3", "stopped"], p.stdout
-    # A background job of a script starts with SIGINT ignored: it stays ignored (docs/sweep.md says so).
+    # A background job of a script starts with SIGINT ignored, and nohup ignores SIGHUP: they stay ignored.
     ignored = (
-        "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+        "import signal\nfor s in (signal.SIGINT, signal.SIGHUP): signal.signal(s, signal.SIG_IGN)\n"
         "from sweep.processes import install_sigterm_handler, stop_signal\ninstall_sigterm_handler()\n"
-        "print(signal.getsignal(signal.SIGINT) is signal.SIG_IGN, signal.getsignal(signal.SIGTERM) is stop_signal)"
+        "print(*(signal.getsignal(s) is signal.SIG_IGN for s in (signal.SIGINT, signal.SIGHUP)),"
+        " signal.getsignal(signal.SIGTERM) is stop_signal)"
     )
     p = subprocess.run([sys.executable, "-c", ignored], capture_output=True, text=True, timeout=60, env=_env())
-    assert p.stdout.split() == ["True", "True"], p.stdout + p.stderr
+    assert p.stdout.split() == ["True", "True", "True"], p.stdout + p.stderr
 
 
 def test_a_stopping_worker_is_killed_by_pid_only_while_the_pid_is_still_that_process():
