@@ -851,6 +851,9 @@ class Driver:
             outcome = run.data.tags.get("outcome", "completed")
             outcome = outcome if outcome in ("completed", "diverged") else "completed"
             st.records[t.key] = TrialRecord(t.key, outcome, run.info.run_id, metrics=dict(run.data.metrics))
+            # Its steps ran in this invocation: the summary said "0 agent steps/s" after a stop that had cut
+            # short the unit of every trial that finished.
+            st.steps += int(run.data.metrics.get("steps", 0))
             if outcome == "diverged":
                 st.diverged += 1
             else:

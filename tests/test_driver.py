@@ -962,6 +962,9 @@ def test_an_interrupt_counts_what_the_store_holds(ray_local, tracking_uri, monke
     assert 1 <= held < len(spec.trials)
     assert stats.finished == held
     assert f"interrupted: {held}/{len(spec.trials)} trials FINISHED" in out.getvalue()
+    # Their steps count in the summary's rate, whether or not their unit returned.
+    done = [r for r in _trial_runs(tracking_uri, "count") if r.info.status == "FINISHED"]
+    assert stats.steps == sum(int(r.data.metrics["steps"]) for r in done) > 0
 
 
 def test_artifacts_removed_mid_sweep_fail_the_sweep_and_the_rerun_runs_those_trials_again(ray_local, tracking_uri):
