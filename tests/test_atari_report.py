@@ -240,6 +240,7 @@ def test_atari_outputs_are_logged_on_the_parent_run_and_printed(store, tmp_path,
         kept = [v for v in planted if v is not None]
         assert row["trials"] == len(kept) and row["episodes"] == 100 * len(kept)
         assert row["score_mean"] == pytest.approx(np.mean(kept), rel=1e-12)
+        assert row["diverged"] == int((game, h, m) == DIVERGED[:3])  # of the configuration's trials
     freeway = random_agent_atari("ALE/Freeway-v5", 2)[0]
     assert (against.loc[against["game"] == "Freeway", "random_mean"] == freeway.mean()).all()
     # Every episode of random play is kept, so the test against it can be checked from the files alone.

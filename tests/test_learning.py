@@ -91,3 +91,23 @@ def test_random_play_is_the_protocols_and_repeats_from_its_seed():
     assert np.array_equal(scores, again) and np.array_equal(lengths, again_lengths)
     assert (lengths > 0).all() and (lengths <= 18_000 // 5).all()  # the paper's 18,000-frame cap at frame skip 5
     assert (scores >= 0).all() and (scores <= 30).all()  # random Breakout: a few bricks at most
+
+
+def test_a_configuration_whose_trials_all_diverged_before_an_episode_ended_is_listed_as_not_tested():
+    """learning_vs_random has no episode of it to test; the row says so, with its diverged count, instead of
+    the configuration vanishing from learning_vs_random.csv (Seaquest's standard m = 1,000, alpha = 0.5)."""
+    cfg = {"game": "Seaquest", "env_id": "ALE/Seaquest-v5", "hashing": "standard", "m": 1000}
+    curves = pd.DataFrame(
+        {**cfg, "alpha": 0.01, "key": f"k{i}", "episode": e, "return": float(10 * i + e)}
+        for i in range(2)
+        for e in range(3)
+    )
+    outcomes = [(0.01, "completed"), (0.01, "diverged"), (0.5, "diverged"), (0.5, "diverged")]
+    trials = pd.DataFrame({**cfg, "alpha": a, "key": f"k{i}", "outcome": o} for i, (a, o) in enumerate(outcomes))
+    out = learning_vs_random(curves, {"ALE/Seaquest-v5": np.array([0.0, 1.0, 2.0])}, trials=trials)
+    assert out["alpha"].tolist() == [0.01, 0.5]
+    tested, untested = out.iloc[0], out.iloc[1]
+    assert (tested["trials"], tested["episodes"], tested["diverged"]) == (2, 6, 1)
+    assert tested["score_mean"] == pytest.approx(np.mean([0, 1, 2, 10, 11, 12]))
+    assert (untested["trials"], untested["episodes"], untested["diverged"]) == (0, 0, 2)
+    assert untested["verdict"] == untested["verdict_vs_start"] == "not tested"

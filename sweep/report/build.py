@@ -401,7 +401,9 @@ def _atari_learning(
             source = kept / RANDOM_PLAY_FILE
             rep.notes.append(f"random play reused for {len(reused)} of {len(games)} games from {source}")
     if random_scores:
-        rep.against_random = learning_vs_random(curves, random_scores)
+        rep.against_random = learning_vs_random(
+            curves, random_scores, trials=atari.assign(game=atari["env_id"].map(game_name))
+        )
         files["learning_vs_random.csv"] = rep.against_random
     rep.files += _write_csvs(out, files)
     rep.draw(plot_learning_curves, rep.learning, random_scores, out / "learning_curves.png", rep.name)

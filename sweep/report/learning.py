@@ -69,7 +69,12 @@ def learning_curves(curves: pd.DataFrame, max_frames: float, bins: int = CURVE_B
     return out.drop(columns="bin")[[*_CONFIG, "frames", "score_mean", "trials"]]
 
 
-def learning_vs_random(curves: pd.DataFrame, random_scores: dict[str, np.ndarray], level: float = 0.95) -> pd.DataFrame:
+def learning_vs_random(
+    curves: pd.DataFrame,
+    random_scores: dict[str, np.ndarray],
+    level: float = 0.95,
+    trials: pd.DataFrame | None = None,
+) -> pd.DataFrame:
     """Per configuration: the last ``LAST_EPISODES`` training episodes of each trial, pooled, against random play.
 
     Two-sided Welch test at ``level`` of the pooled episode returns against the random agent's episode
@@ -77,14 +82,24 @@ def learning_vs_random(curves: pd.DataFrame, random_scores: dict[str, np.ndarray
     which the last episodes of a trial whose policy changes slowly are only roughly; the trials' own
     means are in ``trial_means`` for a reader who wants the test over trials.
 
-    Beating random play is not yet learning: the agent's first, untrained policy (zero weights, ties
-    broken by action order) is not uniformly random, and can score above or below it.  So the same test
-    is also made against the agent's own first ``LAST_EPISODES`` episodes (``start_mean``,
-    ``verdict_vs_start``); in a trial of fewer than twice that many episodes the two sets overlap.
+    Beating random play is not yet learning: the agent learns from its first reward on, so its first
+    episodes are not random play, and can score above or below it.  So the same test is also made
+    against the agent's own first ``LAST_EPISODES`` episodes (``start_mean``, ``verdict_vs_start``); in a
+    trial of fewer than twice that many episodes the two sets overlap.
+
+    ``trials`` (the report's trials: ``key``, ``outcome`` and the configuration's columns) adds
+    ``diverged``, how many of a configuration's trials diverged, and a "not tested" row for a
+    configuration whose every trial diverged before its first episode ended, which has no episode.
     """
     rows = []
     ordered = curves.sort_values(["key", "episode"]).groupby("key")
     last, first = ordered.tail(LAST_EPISODES), ordered.head(LAST_EPISODES)
+    diverged: dict[tuple, int] = {}
+    if trials is not None and not trials.empty:
+        diverged = (trials["outcome"] == "diverged").groupby([trials[c] for c in _CONFIG]).sum().astype(int).to_dict()
+    untested = {"trials": 0, "episodes": 0, "verdict": "not tested", "verdict_vs_start": "not tested"}
+    for cfg in sorted(set(diverged) - set(last.groupby(_CONFIG).groups)):
+        rows.append(dict(zip(_CONFIG, cfg, strict=True)) | untested | {"diverged": diverged[cfg]})
     for cfg, g in last.groupby(_CONFIG, sort=True):
         row = dict(zip(_CONFIG, cfg, strict=True))
         rand = np.asarray(random_scores.get(row["env_id"], np.zeros(0)), dtype=float)
@@ -106,8 +121,10 @@ def learning_vs_random(curves: pd.DataFrame, random_scores: dict[str, np.ndarray
             "verdict_vs_start": _verdict(t_start, p_start, level, "start"),
             "p_value_vs_start": p_start,
         }
+        if diverged:
+            row["diverged"] = diverged.get(cfg, 0)
         rows.append(row)
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows).sort_values(_CONFIG, ignore_index=True) if rows else pd.DataFrame(rows)
 
 
 def _verdict(t: float, p: float, level: float, than: str) -> str:
