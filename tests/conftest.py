@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import textwrap
@@ -16,13 +17,29 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
+def _as_at_a_terminal() -> None:
+    """Give SIGINT and SIGHUP back their terminal dispositions, in every process of the suite.
+
+    A suite started in the background (a script's ``&``, ``nohup``) inherits them ignored, and ``sweep run``
+    keeps an inherited ignore, as a user's background job asks; the tests that send a driver Ctrl-C or
+    SIGHUP, or that interrupt an in-process driver with SIGINT, then saw nothing happen.  The drivers these
+    processes start inherit the defaults back.
+    """
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGHUP) is signal.SIG_IGN:
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
 def pytest_configure(config: pytest.Config) -> None:
     """Fill numba's cache once (``tests/warm_cache.py``), in two processes, before pytest-xdist starts its
     workers: on a clean checkout they and their Ray actors would otherwise compile the same kernels at once.
 
     Skipped in an xdist worker (its controller did it) and in a one-process run (``-n 0``), where each
     kernel is compiled once anyway.  A part that fails is reported and the tests compile as they go.
+    Every process first gets the terminal's signal dispositions (``_as_at_a_terminal``).
     """
+    _as_at_a_terminal()
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
     from tests.warm_cache import GROUPS
