@@ -3,7 +3,8 @@ scores, score distributions, the game-independent alpha of an alpha sweep, and p
 one method is significantly better / worse / not different than another at 99%.
 
 Files: ``normalized_scores.csv``, ``score_distribution.png`` / ``.csv``, ``welch.csv`` and
-``welch_games.csv``, and ``alpha_selection.csv`` after an alpha sweep.
+``welch_games.csv``, ``alpha_selection.csv`` / ``.png`` after an alpha sweep, and ``alpha_pairing.csv``
+under ``sweep report --alpha-from``.
 """
 
 from __future__ import annotations

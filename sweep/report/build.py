@@ -102,7 +102,7 @@ def make_report(
     ``comparison.csv``, ``divergence_vs_m.csv`` and ``divergence_vs_m.png``.  For ``ALE/...`` runs
     (Sec. 4.2.2, Figure 3): ``normalized_scores.csv``,
     ``score_distribution.csv``, ``score_distribution.png``, ``welch.csv`` and ``welch_games.csv``,
-    plus ``alpha_selection.csv`` when a (hashing, m) was run at several alphas; the cross-game
+    plus ``alpha_selection.csv`` / ``.png`` when a (hashing, m) was run at several alphas; the cross-game
     analysis then uses the selected alpha of each (hashing, m).  Atari runs also get, at every alpha
     (``sweep.report.learning``): ``learning_curves.csv`` / ``.png`` and ``learning_vs_random.csv``, against
     ``random_episodes`` episodes of random play per game (0: no random play, and no test against it),
