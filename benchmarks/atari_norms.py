@@ -33,6 +33,7 @@ HASH_SEED = 7
 
 def measure(game: str, steps: int, every: int, seed: int) -> dict:
     """k (absolute, absolute + relative) and the mean, min and max of ||phi~||^2 / k per (method, m)."""
+    from benchmarks.norm_spread import norms_over_k
     from envs.ale import make_ale
     from envs.avatar import play_screen
     from features.atari import extract
@@ -53,9 +54,8 @@ def measure(game: str, steps: int, every: int, seed: int) -> dict:
         k_abs.append(extract(screen).size)
         ids = extract(screen, (int(rng.integers(0, 210)), int(rng.integers(0, 160))))
         k_all.append(ids.size)
-        for (h, m), hasher in hashers.items():
-            phi = np.bincount(hasher.buckets(ids), weights=hasher.signs(ids), minlength=m)
-            ratios[(h, m)].append(float((phi**2).sum()) / ids.size)
+        for key, hasher in hashers.items():
+            ratios[key].append(float(norms_over_k(hasher, ids[None, :])[0]))
     row = {"game": game, "screens": len(k_all), "k_absolute": float(np.median(k_abs)), "k": float(np.median(k_all))}
     for (h, m), r in ratios.items():
         row[f"{h}_{m}_mean"] = float(np.mean(r))
