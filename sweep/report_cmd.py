@@ -236,6 +236,9 @@ def main(args: argparse.Namespace) -> int:
                 "baseline, two-tailed Welch test at 99%"
             )
             print(rep.welch.to_string(index=False))
+            selection = rep.alpha_selection
+            for r in selection[selection["alpha_edge"].fillna("") != ""].itertuples() if not selection.empty else ():
+                print(f"note: Atari, {r.hashing}, m={r.m}: the selected alpha {r.alpha:g} is the {r.alpha_edge} run")
             mean_z = rep.scores.groupby(["hashing", "m", "alpha"])["z"].agg(["mean", "count"])
             print("\nmean inter-algorithm normalised score z per configuration (count = games with a score)")
             print(mean_z.reset_index().rename(columns={"mean": "mean_z", "count": "games"}).to_string(index=False))

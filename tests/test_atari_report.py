@@ -351,9 +351,15 @@ def _plant_alpha_sweep(tracking_uri: str):
     return spec, parent
 
 
-def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_path, tracking_uri):
+def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_path, tracking_uri, capsys):
     spec, _ = _plant_alpha_sweep(tracking_uri)
     rep = make_report(spec.name, tracking_uri, tmp_path / "out", random_episodes=0)
+    capsys.readouterr()
+    argv = ["report", spec.name, "--tracking-uri", tracking_uri, "--random-episodes", "0", "--no-figures"]
+    assert main([*argv, "--out", str(tmp_path / "cli")]) == 0
+    printed = capsys.readouterr().out
+    assert "note: Atari, standard, m=1000: the selected alpha 0.1 is the lowest run" in printed
+    assert "note: Atari, tug_of_war, m=1000: the selected alpha 0.5 is the highest run" in printed
     assert (tmp_path / "out" / "alpha_selection.png").stat().st_size > 20_000  # the rule, drawn
 
     # Independently: z over all four configurations of each game, then the mean over games.
@@ -369,6 +375,9 @@ def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_p
         assert row.diverged_games == int((row.hashing, row.alpha) == ("standard", 0.5))
     chosen = {r.hashing: r.alpha for r in selection.itertuples() if r.selected}
     assert chosen == {"standard": 0.1, "tug_of_war": 0.5}
+    # Each is an end of the two alphas run, so marked as one (the best may lie beyond); no other row is.
+    edges = {r.hashing: r.alpha_edge for r in selection.itertuples() if isinstance(r.alpha_edge, str)}
+    assert edges == {"standard": "lowest", "tug_of_war": "highest"}
     # Beside each selection, the paper's own alpha for that (hashing, m = 1,000) (Sec. 4.2.2).
     assert dict(zip(selection["hashing"], selection["paper_alpha"], strict=False)) == {
         "standard": 0.01,

@@ -164,10 +164,12 @@ def atari_alpha_selection(scores: pd.DataFrame) -> pd.DataFrame:
     to the smaller alpha.  A (hashing, m) whose every alpha diverged somewhere has no selection.
 
     :returns: one row per (hashing, m, alpha): ``games`` (with a score), ``diverged_games``,
-        ``mean_z``, ``selected`` (bool) and ``paper_alpha`` (``PAPER_ALPHAS``' value for the
-        (hashing, m), NaN where the paper ran no such configuration).
+        ``mean_z``, ``selected`` (bool), ``alpha_edge`` (on the selected row, ``lowest`` or ``highest``
+        when it is an end of the alphas run for its (hashing, m), where the best alpha may lie beyond
+        the grid; else empty: the same column as Figure 2's) and ``paper_alpha`` (``PAPER_ALPHAS``'
+        value for the (hashing, m), NaN where the paper ran no such configuration).
     """
-    cols = ["hashing", "m", "alpha", "games", "diverged_games", "mean_z", "selected", "paper_alpha"]
+    cols = ["hashing", "m", "alpha", "games", "diverged_games", "mean_z", "selected", "alpha_edge", "paper_alpha"]
     if scores.empty:
         return pd.DataFrame(columns=cols)
     g = scores.groupby(["hashing", "m", "alpha"], sort=True)
@@ -179,12 +181,16 @@ def atari_alpha_selection(scores: pd.DataFrame) -> pd.DataFrame:
         }
     ).reset_index()
     out["selected"] = False
+    out["alpha_edge"] = ""
     for _, idx in out.groupby(["hashing", "m"]).groups.items():
-        ok = out.loc[idx]
-        ok = ok[(ok["diverged_games"] == 0) & (ok["games"] > 0)]
+        run = out.loc[idx]
+        ok = run[(run["diverged_games"] == 0) & (run["games"] > 0)]
         if not ok.empty:
             best = ok.sort_values(["mean_z", "alpha"], ascending=[False, True]).index[0]
             out.loc[best, "selected"] = True
+            alpha, alphas = out.loc[best, "alpha"], run["alpha"]
+            if alphas.nunique() > 1 and alpha in (alphas.min(), alphas.max()):
+                out.loc[best, "alpha_edge"] = "lowest" if alpha == alphas.min() else "highest"
     out["paper_alpha"] = [PAPER_ALPHAS.get((h, int(m)), np.nan) for h, m in zip(out["hashing"], out["m"], strict=True)]
     return out[cols]
 
@@ -398,6 +404,8 @@ def plot_alpha_selection(selection: pd.DataFrame, games: int, path: Path, name: 
             ax.scatter(bad["alpha"], np.zeros(len(bad)), marker=marker, facecolors="none", edgecolors=c, s=36, lw=1.2)
             chosen = g[g["selected"]]
             ax.scatter(chosen["alpha"], chosen["mean_z"], s=170, facecolors="none", edgecolors=c, lw=1.6)
+            for r in chosen[chosen["alpha_edge"].fillna("") != ""].itertuples():
+                ax.annotate("*", (r.alpha, r.mean_z), xytext=(6, 4), textcoords="offset points", color=c, fontsize=11)
             paper = g["paper_alpha"].dropna()
             if not paper.empty:
                 ax.plot([paper.iloc[0]], [1.0], marker="v", color=c, markersize=7, clip_on=False)
@@ -412,8 +420,10 @@ def plot_alpha_selection(selection: pd.DataFrame, games: int, path: Path, name: 
         ax.tick_params(labelsize=8)
     axes[0, 0].set_ylabel(f"mean normalised score over {games} games", fontsize=8)
     axes[0, 0].legend(fontsize=7, loc="upper left")
+    edge = "; *: at an end of the alphas run" if (selection["alpha_edge"].fillna("") != "").any() else ""
     fig.suptitle(
-        f"{name}: the alpha rule (ringed: selected; open, on the floor: diverged on some game; ▼: the paper's alpha)",
+        f"{name}: the alpha rule (ringed: selected; open, on the floor: diverged on some game; ▼: the paper's "
+        f"alpha{edge})",
         fontsize=9,
     )
     fig.tight_layout()
