@@ -360,6 +360,7 @@ def test_an_alpha_sweep_selects_the_best_never_diverged_alpha_across_games(tmp_p
     printed = capsys.readouterr().out
     assert "note: Atari, standard, m=1000: the selected alpha 0.1 is the lowest run" in printed
     assert "note: Atari, tug_of_war, m=1000: the selected alpha 0.5 is the highest run" in printed
+    assert "note: Atari: alpha selected on these same trials (alpha_selection.csv)" in printed
     assert (tmp_path / "out" / "alpha_selection.png").stat().st_size > 20_000  # the rule, drawn
 
     # Independently: z over all four configurations of each game, then the mean over games.

@@ -302,6 +302,11 @@ def _atari_outputs(
             plot_alpha_selection, rep.alpha_selection, scores["game"].nunique(), out / "alpha_selection.png", rep.name
         )
         chosen = rep.alpha_selection[rep.alpha_selection["selected"]][["hashing", "m", "alpha"]]
+        # Right for an alpha sweep, optimistic for a comparison: the alpha is chosen on the trials it is judged on.
+        rep.notes.append(
+            "Atari: alpha selected on these same trials (alpha_selection.csv); to judge the methods at alphas "
+            "chosen elsewhere, pass --alpha-from paper or an alpha sweep's alpha_selection.csv"
+        )
         for h, m in set(map(tuple, rep.alpha_selection[["hashing", "m"]].to_numpy())) - set(
             map(tuple, chosen[["hashing", "m"]].to_numpy())
         ):
