@@ -26,6 +26,13 @@ Wall time on a cluster of C cores is at least the core-hours over C, and at leas
 trial (a trial runs on one core): the table gives the larger.  Where the long sweep has FINISHED
 trials in the store, their mean steps per trial are printed beside the prediction, which is the
 test of the model.
+
+Without such a run the model is back-tested on the one horizon the short trials hold: each completed
+(not diverged) short trial of at least ``2 * BACKTEST_HALF`` episodes predicts the steps of all its
+episodes from its first half, by the same rule (``backtest_ratio``), and the table gives the ratio of
+predicted to actual steps per game (``backtest_*``).  That tests a doubling of the horizon, not the 17 to
+82 times that 10,000 episodes asked of the 1,000,000-frame trials of the training games, so it says how the rule does where
+learning is still under way, not what its error is at the paper's scale.
 """
 
 from __future__ import annotations
@@ -43,6 +50,9 @@ TAIL = 100
 """Episodes at the end of a short trial whose mean length stands for every later episode."""
 
 CORES = (64, 256, 1024)
+
+BACKTEST_HALF = 10
+"""Fewest episodes in the first half of a short trial for the back-test (``backtest_ratio``)."""
 
 
 def predicted_steps(
@@ -62,6 +72,16 @@ def predicted_steps(
     else:
         steps = float(lengths.sum() + (episodes - lengths.size) * lengths[-TAIL:].mean())
     return min(steps, max_steps) if max_steps is not None else steps
+
+
+def backtest_ratio(lengths: np.ndarray) -> float | None:
+    """Predicted over actual agent steps of a completed short trial's episodes, predicted from its first half
+    (``predicted_steps`` on the first ``n // 2`` episodes, asked for all ``n``); None under ``2 * BACKTEST_HALF``
+    episodes."""
+    lengths = np.asarray(lengths, dtype=float)
+    if lengths.size < 2 * BACKTEST_HALF:
+        return None
+    return predicted_steps(lengths[: lengths.size // 2], lengths.size, None, False) / float(lengths.sum())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,6 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         return [] if exp is None else list(finished(tr.trial_runs(exp)).values())
 
     per_game: dict[str, list[tuple[float, float, float, bool]]] = collections.defaultdict(list)
+    backtests: dict[str, list[float]] = collections.defaultdict(list)
 
     def add(game: str, lengths: np.ndarray, diverged: bool, seconds: float, taken: float) -> None:
         if not is_atari(game) or game not in trials_per_game:
@@ -122,6 +143,9 @@ def main(argv: list[str] | None = None) -> int:
         tail = float(lengths[-TAIL:].mean()) if lengths.size else float("nan")
         steps = predicted_steps(lengths, first.episodes, max_steps, diverged, taken)
         per_game[game].append((steps, (taken, seconds), tail, diverged))
+        ratio = None if diverged else backtest_ratio(lengths)
+        if ratio is not None:
+            backtests[game].append(ratio)
 
     # The store's runs and the carried ones, merged as sweep report merges them: a key in both must carry the
     # same numbers, and its store run is the one used.
@@ -180,6 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             untimed.append(game)
         got = measured.get(game, [])
+        back = backtests.get(game, [])
         rows.append(
             {
                 "game": game,
@@ -193,6 +218,10 @@ def main(argv: list[str] | None = None) -> int:
                 "predicted_core_hours": f"{hours:.1f}" if timed else "",
                 "finished_trials": len(got),
                 "measured_steps_per_trial": f"{np.mean(got):.4g}" if got else "",
+                "backtest_trials": len(back),
+                "backtest_ratio_mean": f"{np.mean(back):.3f}" if back else "",
+                "backtest_ratio_min": f"{min(back):.3f}" if back else "",
+                "backtest_ratio_max": f"{max(back):.3f}" if back else "",
             }
         )
     budget = f"{first.episodes} episodes" + (f" or {first.max_frames:,} frames" if first.max_frames else "")
@@ -203,6 +232,10 @@ def main(argv: list[str] | None = None) -> int:
     left += [f"{len(untimed)} games have no timed trial"] if untimed else []
     print(f"total: {total_hours:,.1f} core-hours" + (f" ({'; '.join(left)})" if left else ""))
     print(f"longest single trial: {longest:.1f} h")
+    print(
+        "backtest_*: each completed short trial's first half of episodes predicting all of them, predicted over "
+        "actual steps (a doubling of the horizon, not the long sweep's)"
+    )
     for c in cores:
         print(f"  on {c:>5} cores: {max(total_hours / c, longest):,.1f} h wall")
     write_table(rows, args.out)

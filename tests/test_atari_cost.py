@@ -9,7 +9,7 @@ import shutil
 import numpy as np
 import pytest
 
-from benchmarks.atari_cost import TAIL, main, predicted_steps
+from benchmarks.atari_cost import BACKTEST_HALF, TAIL, backtest_ratio, main, predicted_steps
 from trials.config import TrialResult
 
 SHORT = """\
@@ -45,6 +45,8 @@ def test_more_episodes_run_at_the_last_episodes_length_and_a_frame_budget_stops_
     assert predicted_steps(lengths, 10, None, False) == 80 + 6 * lengths[-TAIL:].mean()
     assert predicted_steps(lengths, 10, 100.0, False) == 100  # max_frames / frame skip
     assert predicted_steps(lengths, 10, None, True) == 80  # a diverged trial stops where it stopped
+    assert backtest_ratio(np.ones(2 * BACKTEST_HALF - 1)) is None  # too short to halve
+    assert backtest_ratio(np.arange(1.0, 21.0)) == (55 + 10 * 5.5) / 210  # first 10 of 20, at their mean
 
 
 # Seaquest's trial 1 in _plant(..., early_divergence=True): diverged 77 steps into its first episode, at
@@ -86,6 +88,17 @@ def test_the_table_predicts_each_game_from_its_own_trials(make_sweep_store, tmp_
             5 * np.mean([_lengths(game, i)[-TAIL:].mean() for i in range(2)]), abs=0.5
         )
         total += 10 * np.mean(each) / 1000 / 3600
+        # The back-test: each trial's first 75 episodes (50 short, 25 long) predict all 150 by the same rule.
+        ratios = []
+        for i in range(2):
+            whole = _lengths(game, i)
+            first = whole[:75]
+            ratios.append((first.sum() + 75 * first.mean()) / whole.sum())
+        assert rows[game]["backtest_trials"] == "2"
+        assert float(rows[game]["backtest_ratio_mean"]) == pytest.approx(np.mean(ratios), abs=5e-4)
+        assert float(rows[game]["backtest_ratio_min"]) == pytest.approx(min(ratios), abs=5e-4)
+        assert float(rows[game]["backtest_ratio_max"]) == pytest.approx(max(ratios), abs=5e-4)
+        assert max(ratios) < 1  # longer episodes as the agent learns: the first half predicts too few steps
     printed = capsys.readouterr().out
     assert f"total: {total:,.1f} core-hours" in printed
     assert "on    64 cores:" in printed and "on  1024 cores:" in printed
