@@ -34,6 +34,7 @@ from pathlib import Path
 import gymnasium
 import pytest
 
+from benchmarks.servers import free_port, kill_session, session_pids
 from sweep.claims import ConflictError
 from sweep.driver import Driver
 from sweep.probes import TrackingUnreachable, embedded_ray_options, wait_for_tracking_server
@@ -184,27 +185,6 @@ def _read_until(proc: subprocess.Popen, text: str, seen: list[str]) -> None:
     raise AssertionError(f"{text!r} never appeared:\n{''.join(seen)}")
 
 
-def _session_pids(sid: int) -> list[int]:
-    pids = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                if os.getsid(int(entry)) == sid:
-                    pids.append(int(entry))
-            except OSError:  # gone meanwhile
-                pass
-    return pids
-
-
-def _kill_session(sid: int) -> None:
-    """SIGKILL the processes of the session this test started (and nothing else), by PID."""
-    for pid in _session_pids(sid):
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except OSError:
-            pass
-
-
 def _listening_addresses(pids: list[int]) -> set[str]:
     """The local addresses on which these processes listen for TCP, read from /proc as ss does."""
     inodes = set()
@@ -225,12 +205,6 @@ def _listening_addresses(pids: list[int]) -> set[str]:
                 words = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))  # host-order words
                 found.add(socket.inet_ntop(family, words))
     return found
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]  # free once closed: nothing listens there
 
 
 @pytest.fixture
@@ -568,7 +542,7 @@ def _start_head(ray_tmp: Path, env: dict[str, str]) -> int:
     """``ray start --head`` in a session of its own, with no CPUs: a sweep that joined it could
     never run a trial.  Returns the session id, by which the test stops it."""
     # Its agent on any free port: 52365 is the session Ray's, and asking for it cost 3.4 s of retries.
-    cmd = ["ray", "start", "--head", f"--port={_free_port()}", "--num-cpus=0", "--node-ip-address=127.0.0.1",
+    cmd = ["ray", "start", "--head", f"--port={free_port()}", "--num-cpus=0", "--node-ip-address=127.0.0.1",
            f"--temp-dir={ray_tmp / 'ray'}", "--include-dashboard=false", "--disable-usage-stats",
            "--dashboard-agent-listen-port=0"]  # fmt: skip
     p = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
@@ -617,7 +591,7 @@ def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_si
     dead_root = ray_tmp / "d"
     stale = dead_root / "ray" / "ray_current_cluster"
     stale.parent.mkdir(parents=True)
-    stale.write_text(f"127.0.0.1:{_free_port()}")
+    stale.write_text(f"127.0.0.1:{free_port()}")
     sweep = tmp_path / "group.yaml"
     sweep.write_text(LONG.format(name="group"))
     cmd = _sweep_cmd(sweep, uri, "--max-concurrent", "1")
@@ -625,7 +599,7 @@ def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_si
                             text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)  # fmt: skip
     try:
         _wait_for_finished(proc, uri, "group", 1, timeout=240)
-        listening = _listening_addresses(_session_pids(proc.pid))
+        listening = _listening_addresses(session_pids(proc.pid))
         os.killpg(proc.pid, signal.SIGTERM)
 
         # 4, while that driver stops: beside a live head.
@@ -652,10 +626,10 @@ def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_si
             assert len(agents) == 1 and "Dashboard agent http address" in agents[0].read_text(), agents
             assert "Failed to bind" not in agents[0].read_text()
         finally:
-            _kill_session(head)
+            kill_session(head)
         out, _ = proc.communicate(timeout=120)
     finally:
-        _kill_session(proc.pid)  # whatever the driver's Ray left behind
+        kill_session(proc.pid)  # whatever the driver's Ray left behind
     assert stale.read_text().startswith("127.0.0.1:")  # the dead head's address was there all along
     assert listening and listening <= {"127.0.0.1", "::ffff:127.0.0.1", "::1"}, listening
     assert proc.returncode == 130, out
@@ -668,7 +642,7 @@ def test_the_embedded_ray_is_private_listens_on_loopback_and_stops_on_a_group_si
 
 def test_unreachable_address_fails_fast_and_writes_nothing(tmp_path):
     """A HOST:PORT nobody listens on: exit 1 naming it, instead of Ray's minutes of retries; no store."""
-    port = _free_port()
+    port = free_port()
     sweep_file = tmp_path / "small.yaml"
     sweep_file.write_text(TINY.format(name="unreachable"))
     db = tmp_path / "store.db"
@@ -702,7 +676,7 @@ def test_an_address_that_is_not_a_ray_address_is_refused_before_the_store(tmp_pa
 
 def test_unreachable_tracking_server_fails_with_one_line_before_ray_starts(tmp_path):
     """(By default a port where nothing listens is given 30 s, in case a server is starting there.)"""
-    port = _free_port()
+    port = free_port()
     sweep_file = tmp_path / "small.yaml"
     sweep_file.write_text(TINY.format(name="no-server"))
     cmd = _sweep_cmd(sweep_file, f"http://127.0.0.1:{port}", "--tracking-wait", "0")
@@ -754,7 +728,7 @@ def test_a_tracking_server_still_starting_is_waited_for_with_a_message(health_se
 
 def test_a_port_where_nothing_listens_is_given_a_while_then_fails():
     said: list[str] = []
-    uri = f"http://127.0.0.1:{_free_port()}"
+    uri = f"http://127.0.0.1:{free_port()}"
     with pytest.raises(TrackingUnreachable, match="connection refused: nothing listens there"):
         wait_for_tracking_server(uri, said.append, wait=4.0)  # a quarter of it: 1 s
     assert said == [f"waiting up to 1 s for the tracking server at {uri} (connection refused: nothing listens "
@@ -775,7 +749,7 @@ def test_a_sweep_started_with_its_mlflow_server_waits_for_it_and_logs_no_run_url
     """A real ``mlflow server`` started at the same moment as the sweep, as on a fresh cluster head
     (it answers 25-45 s after it starts).  The sweep waits, then logs every trial to it, and the job
     log holds none of MLflow's per-run "View run" lines."""
-    port = _free_port()
+    port = free_port()
     # The interpreter's own mlflow, not whatever `mlflow` PATH finds: under a venv that is not
     # activated there is none.  The server's PATH holds no Python at all, to keep it that way.
     # uvicorn restarts a worker that does not answer its health check within 5 s, and on a loaded
@@ -804,7 +778,7 @@ def test_a_sweep_started_with_its_mlflow_server_waits_for_it_and_logs_no_run_url
         assert "View run" not in p.stdout + p.stderr and "View experiment" not in p.stdout + p.stderr
         assert sum(_finished_per_key(uri, "served").values()) == 4
     finally:
-        _kill_session(server.pid)
+        kill_session(server.pid)
 
 
 # ------------------------------------------------------------------------------ the cluster
