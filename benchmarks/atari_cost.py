@@ -84,6 +84,10 @@ def backtest_ratio(lengths: np.ndarray) -> float | None:
     return predicted_steps(lengths[: lengths.size // 2], lengths.size, None, False) / float(lengths.sum())
 
 
+def _games(n: int) -> str:
+    return "1 game has" if n == 1 else f"{n} games have"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.atari_cost", description=__doc__.split("\n\n")[0])
     ap.add_argument("sweep", type=Path, help="the long sweep file")
@@ -228,9 +232,18 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{spec.name}: {budget} a trial, predicted from {short_name} (last {TAIL} episodes' length)")
     print_table(rows)
     missing = sorted(set(trials_per_game) - set(per_game))
-    left = [f"{len(missing)} games have no prediction"] if missing else []
-    left += [f"{len(untimed)} games have no timed trial"] if untimed else []
+    left = [f"{_games(len(missing))} no prediction"] if missing else []
+    left += [f"{_games(len(untimed))} no timed trial"] if untimed else []
     print(f"total: {total_hours:,.1f} core-hours" + (f" ({'; '.join(left)})" if left else ""))
+    timed_games = len(per_game) - len(untimed)
+    if (missing or untimed) and timed_games:
+        # For sizing a cluster before every game has run: the games' costs differ several-fold, so this is no
+        # prediction, and it is printed as an extrapolation, never written into the table.
+        each = total_hours / timed_games
+        print(
+            f"extrapolation, not a prediction: at the {timed_games} predicted games' mean of {each:,.1f} core-hours "
+            f"a game, all {len(trials_per_game)} games would take {each * len(trials_per_game):,.0f} core-hours"
+        )
     print(f"longest single trial: {longest:.1f} h")
     print(
         "backtest_*: each completed short trial's first half of episodes predicting all of them, predicted over "

@@ -102,6 +102,18 @@ def test_the_table_predicts_each_game_from_its_own_trials(make_sweep_store, tmp_
     printed = capsys.readouterr().out
     assert f"total: {total:,.1f} core-hours" in printed
     assert "on    64 cores:" in printed and "on  1024 cores:" in printed
+    assert "extrapolation" not in printed  # every game of the long sweep has its prediction
+    # A long sweep with a game the short one never ran: no row for it, and the total over all 3 games only as
+    # an extrapolation at the 2 predicted games' mean.
+    three = tmp_path / "three.yaml"
+    three.write_text(LONG.replace("ALE/Seaquest-v5]", "ALE/Seaquest-v5, ALE/Pong-v5]"))
+    assert main([str(three), "--from", spec.name, "--tracking-uri", uri]) == 0
+    printed = capsys.readouterr().out
+    assert "(1 game has no prediction)" in printed
+    assert (
+        f"extrapolation, not a prediction: at the 2 predicted games' mean of {total / 2:,.1f} core-hours a game, "
+        f"all 3 games would take {3 * total / 2:,.0f} core-hours"
+    ) in printed
 
 
 def test_a_sweep_that_is_not_atari_is_refused(tmp_path, capsys):
