@@ -11,9 +11,15 @@ from __future__ import annotations
 
 import contextlib
 import os
+import time
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
-from sweep.tracking import TrackingError, sqlite_path, store_lock
+from sweep.processes import driver_alive_here
+from sweep.tracking import TrackingError, retrying, sqlite_path, store_lock
+
+if TYPE_CHECKING:
+    from sweep.tracking import Tracking
 
 __all__ = [
     "TAG_DRIVER",
@@ -25,6 +31,7 @@ __all__ = [
     "BusyError",
     "ClaimLost",
     "claim_lock",
+    "holder",
     "store_identity",
 ]
 
@@ -77,3 +84,35 @@ def store_identity(uri: str) -> tuple[int, ...] | None:
     except OSError:
         return ()
     return (st.st_dev, st.st_ino)
+
+
+def holder(tracking: Tracking, experiment_id: str, name: str) -> str | None:
+    """Why a driver may not run sweep ``name`` now, or None: the driver that holds it and what to do.
+
+    Held on this host while that driver's process exists, however long it has been silent: a stopped
+    process (a suspended laptop) wakes up and goes on.  On another host, while its heartbeat is
+    recent; a driver there that wakes after it was taken for dead finds its claim gone and stops
+    (``ClaimLost``), and its workers write no FINISHED run (``Tracking.check_commit``).  Reads only.
+    """
+    parent = tracking.find_parent(experiment_id)
+    if parent is None:
+        return None
+    run = retrying(tracking.client.get_run, parent)
+    tags = run.data.tags
+    who, beat = tags.get(TAG_DRIVER, ""), tags.get(TAG_HEARTBEAT, "")
+    if run.info.status != "RUNNING" or not who or not beat.replace(".", "", 1).isdigit():
+        return None
+    age = max(time.time() - float(beat), 0.0)
+    alive = driver_alive_here(who, tags.get(TAG_DRIVER_PROCESS, ""))
+    if alive is False or (alive is None and age > HEARTBEAT_STALE_SECONDS):
+        return None
+    if alive and age > HEARTBEAT_STALE_SECONDS:
+        state = f"its process exists on this host but has been silent for {age:.0f} s: stopped (Ctrl-Z)?"
+        advice = "Resume it (fg, kill -CONT) or stop it (Ctrl-C, kill)."
+    else:
+        state = f"its last heartbeat was {age:.0f} s ago"
+        advice = (
+            "Wait for it to finish, or stop it (Ctrl-C, ray job stop). A driver on another host that was killed "
+            f"is taken for dead {HEARTBEAT_STALE_SECONDS:.0f} s after its last heartbeat."
+        )
+    return f"another driver ({who}) is running sweep {name!r} ({state}). {advice}"

@@ -51,7 +51,7 @@ def tracking_uri_or_fail(given: str | None, store_required: bool = True) -> str 
 
     With ``store_required=False``, None when neither ``given`` nor ``MLFLOW_TRACKING_URI`` names a store.
     """
-    from sweep.tracking import TrackingError, resolve_tracking_uri
+    from sweep.store_uri import TrackingError, resolve_tracking_uri  # no MLflow import: some commands open no store
 
     if not store_required and not (given or os.environ.get("MLFLOW_TRACKING_URI")):
         return None

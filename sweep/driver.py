@@ -53,7 +53,6 @@ from ray.exceptions import RayError
 
 from sweep.claims import (
     HEARTBEAT_SECONDS,
-    HEARTBEAT_STALE_SECONDS,
     TAG_DRIVER,
     TAG_DRIVER_PROCESS,
     TAG_HEARTBEAT,
@@ -61,6 +60,7 @@ from sweep.claims import (
     ClaimLost,
     ConflictError,
     claim_lock,
+    holder,
     store_identity,
 )
 from sweep.console import Console, Live, progress_line, summary_text
@@ -73,7 +73,6 @@ from sweep.probes import (
 )
 from sweep.processes import (
     HELD_SIGNALS,
-    driver_alive_here,
     gone_here,
     hold_stop_requests,
     is_interrupt,
@@ -327,35 +326,10 @@ class Driver:
         return todo
 
     def _check_busy(self, experiment_id: str) -> None:
-        """Refuse to run a sweep that another driver holds.
-
-        On this host, while that driver's process exists, however long it has been silent: a stopped
-        process (a suspended laptop) wakes up and goes on.  On another host, while its heartbeat is
-        recent; a driver there that wakes after it was taken for dead finds its claim gone and stops
-        (``ClaimLost``), and its workers write no FINISHED run (``Tracking.check_commit``).
-        """
-        parent = self.tracking.find_parent(experiment_id)
-        if parent is None:
-            return
-        run = retrying(self.tracking.client.get_run, parent)
-        tags = run.data.tags
-        who, beat = tags.get(TAG_DRIVER, ""), tags.get(TAG_HEARTBEAT, "")
-        if run.info.status != "RUNNING" or not who or not beat.replace(".", "", 1).isdigit():
-            return
-        age = max(time.time() - float(beat), 0.0)
-        alive = driver_alive_here(who, tags.get(TAG_DRIVER_PROCESS, ""))
-        if alive is False or (alive is None and age > HEARTBEAT_STALE_SECONDS):
-            return
-        if alive and age > HEARTBEAT_STALE_SECONDS:
-            state = f"its process exists on this host but has been silent for {age:.0f} s: stopped (Ctrl-Z)?"
-            advice = "Resume it (fg, kill -CONT) or stop it (Ctrl-C, kill)."
-        else:
-            state = f"its last heartbeat was {age:.0f} s ago"
-            advice = (
-                "Wait for it to finish, or stop it (Ctrl-C, ray job stop). A driver on another host that was killed "
-                f"is taken for dead {HEARTBEAT_STALE_SECONDS:.0f} s after its last heartbeat."
-            )
-        raise BusyError(f"another driver ({who}) is running sweep {self.spec.name!r} ({state}). {advice}")
+        """Refuse to run a sweep that another driver holds (``sweep.claims.holder``)."""
+        held = holder(self.tracking, experiment_id, self.spec.name)
+        if held is not None:
+            raise BusyError(held)
 
     def _claim(self) -> None:
         """Take the sweep: this driver's host:pid, process, claim token and a first heartbeat."""

@@ -114,7 +114,12 @@ def add_parser(subparsers) -> None:
         "machine's store; its trials are not run here (each row is checked against this file's trials and "
         "seeds).  Report them with the store's by giving sweep report the same --trials-csv",
     )
-    p.add_argument("--dry-run", action="store_true", help="validate the file and list its trials; start nothing")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="validate the file and list its trials, with what the store holds of each (FINISHED, RUNNING) and "
+        "what sweep run would do; start nothing, write nothing",
+    )
     p.set_defaults(func=main)
 
 
@@ -144,12 +149,24 @@ def main(args: argparse.Namespace) -> int:
         if not trials:
             return 0
     if args.dry_run:
+        done, running, where, held = _stock(spec.name, tracking_uri_or_fail(args.tracking_uri))
         for t in trials:
-            print(f"{t.key}  seed={t.config.seed}  hash_seed={t.config.resolved_hash_seed}")
+            mark = "  FINISHED" if t.key in done else "  RUNNING" if t.key in running else ""
+            print(f"{t.key}  seed={t.config.seed}  hash_seed={t.config.resolved_hash_seed}{mark}")
         cells = len(dict.fromkeys(t.cell for t in trials))
         part = f" (of {len(spec.trials)}, selected by --only)" if args.only else ""
         part += " besides those of --trials-csv" if carried else ""
         print(f"{len(trials)} trials in {cells} cells{part}; sweep (MLflow experiment) {spec.name!r}")
+        n_done = sum(t.key in done for t in trials)
+        n_running = sum(t.key in running and t.key not in done for t in trials)
+        if not where.startswith("in "):
+            print(f"{where}: sweep run would run all {len(trials)}")
+        elif held is not None:
+            print(f"{where}: {n_done} of them FINISHED, {n_running} RUNNING; sweep run would be refused: {held}")
+        else:
+            # RUNNING runs with no live driver are a stopped driver's: sweep run marks them FAILED and reruns them.
+            stale = f", {n_running} RUNNING from a driver that has stopped" if n_running else ""
+            print(f"{where}: {n_done} of them FINISHED{stale}; sweep run would run {len(trials) - n_done}")
         return 0
 
     from sweep.cli import UsageError
@@ -201,6 +218,38 @@ def main(args: argparse.Namespace) -> int:
         return 130
     _detach_if_hung_up()
     return stats.exit_code
+
+
+def _stock(name: str, uri: str) -> tuple[set[str], set[str], str, str | None]:
+    """What the store holds of sweep ``name``, for ``--dry-run``: (FINISHED keys, RUNNING keys, where, held).
+
+    ``where`` starts with "in " when the store was read; ``held`` says which driver runs the sweep now
+    (``sweep.claims.holder``), None if none.  Reads only: a SQLite file that does not exist is not created
+    (``where`` says so), and a server that does not answer within seconds is named, not waited for.
+    """
+    from sweep.store_uri import TrackingError, sqlite_path
+
+    path = sqlite_path(uri)
+    if path is not None and not path.is_file():
+        return set(), set(), f"no store at {path} yet", None
+    from sweep.probes import TrackingUnreachable, wait_for_tracking_server
+
+    try:
+        wait_for_tracking_server(uri, say=lambda _: None, wait=5.0)
+        from sweep.claims import holder
+        from sweep.tracking import TAG_KEY, Tracking, finished
+
+        tr = Tracking(uri)
+        exp = tr.experiment_id(name, create=False)
+        if exp is None:
+            return set(), set(), f"the store {uri} has no sweep named {name!r}", None
+        runs = tr.trial_runs(exp)
+        held = holder(tr, exp, name)
+    except (TrackingUnreachable, TrackingError) as err:
+        return set(), set(), f"the store {uri} could not be read ({err})", None
+    done = set(finished(runs))
+    running = {r.data.tags.get(TAG_KEY, "") for r in runs if r.info.status == "RUNNING"} - done
+    return done, running, f"in the store {uri}", held
 
 
 def _detach_if_hung_up() -> None:

@@ -55,6 +55,7 @@ from sqlalchemy import event
 from sqlalchemy.pool import Pool
 
 from sweep.spec import SweepSpec, Trial
+from sweep.store_uri import DEFAULT_TRACKING_URI, TrackingError, resolve_tracking_uri, sqlite_path
 from trials.config import SETTINGS, TrialConfig, TrialResult, setting
 
 __all__ = [
@@ -87,8 +88,6 @@ __all__ = [
     "CLAIM_LOST",
     "TRIAL_ARTIFACTS",
 ]
-
-DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
 
 TAG_NAME = "sweep.name"
 TAG_ROLE = "sweep.role"
@@ -128,10 +127,6 @@ TRIAL_ARTIFACTS = ("curve.csv", "config.json")
 CLAIM_LOST = "another driver has taken over the sweep"
 
 T = TypeVar("T")
-
-
-class TrackingError(RuntimeError):
-    """The tracking store refused a request, or holds a state the sweep cannot go on from."""
 
 
 class StoreDamaged(TrackingError):
@@ -208,50 +203,6 @@ def check_sqlite_store(path: Path, budget: float = PROBE_SECONDS) -> None:
 # ---------------------------------------------------------------------------------- store URIs
 
 
-# The store schemes MLflow 3 accepts (a database dialect may carry a driver: postgresql+psycopg2).
-TRACKING_SCHEMES = frozenset({"sqlite", "file", "http", "https", "postgresql", "mysql", "mssql", "databricks"})
-
-
-def resolve_tracking_uri(uri: str | None = None) -> str:
-    """``uri``, else ``MLFLOW_TRACKING_URI``, else ``sqlite:///mlflow.db``; SQLite paths made absolute.
-
-    Absolute, because Ray workers need not share the driver's working directory.
-    """
-    uri = uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
-    _refuse_memory_sqlite(uri)
-    if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
-        path = uri[len("sqlite:///") :]
-        if path and path != ":memory:":
-            uri = "sqlite:///" + str(Path(path).resolve())
-    elif "://" not in uri:
-        raise TrackingError(f"tracking URI {uri!r} is not a URI: use sqlite:///PATH or http://HOST:PORT")
-    scheme = uri.split("://", 1)[0].split("+", 1)[0].lower()
-    if scheme not in TRACKING_SCHEMES:
-        raise TrackingError(
-            f"tracking URI {uri!r}: MLflow has no store for scheme {scheme!r}; use sqlite:///PATH, "
-            "http://HOST:PORT, or one of " + ", ".join(sorted(TRACKING_SCHEMES))
-        )
-    return uri
-
-
-def _refuse_memory_sqlite(uri: str) -> None:
-    """Refuse an SQLite URI that names no file: an in-memory database is private to each process.
-
-    Every Ray worker would open an empty store of its own (``sqlite://``, ``sqlite:///:memory:``,
-    ``mode=memory``), where its trial cannot find the sweep's experiment: each trial fails and retries,
-    and nothing is kept.
-    """
-    if not uri.lower().startswith("sqlite:"):
-        return
-    path = uri[len("sqlite:///") :] if uri.startswith("sqlite:///") else ""
-    bare = path.split("?", 1)[0]
-    if not bare or ":memory:" in path or "mode=memory" in path.lower():
-        raise TrackingError(
-            f"tracking URI {uri!r} is an in-memory (or nameless) SQLite database, which each worker process "
-            "would see empty; give a file: sqlite:///PATH (sqlite:////ABSOLUTE/PATH)"
-        )
-
-
 def slug(name: str) -> str:
     """A file-name-safe form of a sweep or environment name."""
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "sweep"
@@ -279,10 +230,6 @@ def _wal_commits_without_fsync(dbapi_connection: Any, connection_record: Any, pr
             connection_record.info["wal_normal"] = True
     finally:
         cursor.close()
-
-
-def sqlite_path(uri: str) -> Path | None:
-    return Path(uri[len("sqlite:///") :]) if uri.startswith("sqlite:///") else None
 
 
 @contextlib.contextmanager

@@ -241,10 +241,73 @@ def test_cli_dry_run_lists_the_trials(tmp_path, capsys):
 
     f = tmp_path / "ok.yaml"
     f.write_text(MINIMAL)
-    assert main(["run", str(f), "--dry-run"]) == 0
+    assert main(["run", str(f), "--dry-run", "--tracking-uri", f"sqlite:///{tmp_path / 'mlflow.db'}"]) == 0
     out = capsys.readouterr().out
     assert out.count("trial=") == 8
-    assert not (tmp_path / "mlflow.db").exists()
+    assert f"no store at {tmp_path / 'mlflow.db'} yet: sweep run would run all 8" in out
+    assert not (tmp_path / "mlflow.db").exists()  # a dry run creates no store
+
+
+def test_a_dry_run_says_what_the_store_holds_and_what_sweep_run_would_do(make_sweep_store, tmp_path, capsys):
+    """``--dry-run`` against a store: each trial's FINISHED or RUNNING run, how many would run, and, while a
+    live driver holds the sweep, that sweep run would be refused.  It writes nothing to the store."""
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    from sweep.claims import TAG_DRIVER, TAG_DRIVER_PROCESS, TAG_HEARTBEAT
+    from sweep.cli import main
+    from sweep.processes import process_identity
+    from tests.planted import figure2_result
+
+    uri, tr, spec, exp, parent = make_sweep_store("dry-run-stock", MINIMAL)
+    f = tmp_path / "ok.yaml"
+    f.write_text(MINIMAL)
+    small = [t for t in spec.trials if t.config.m == 50]  # 4 of the 8; m = 200 keeps none
+    done, left_running = small[:3], small[3]
+    for t in done:
+        run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
+        tr.finish_trial(run_id, spec.name, t, figure2_result(t.config, 150.0), 1, spec.feature_kind)
+    tr.start_trial(exp, parent, spec.name, left_running, 1, spec.feature_kind)  # a killed driver's: never closed
+    before = [(r.info.run_id, r.info.status, dict(r.data.tags)) for r in tr.trial_runs(exp)]
+
+    assert main(["run", str(f), "--dry-run", "--tracking-uri", uri]) == 0
+    out = capsys.readouterr().out
+    lines = {line.split()[0]: line for line in out.splitlines() if "trial=" in line}
+    assert all(lines[t.key].endswith("  FINISHED") for t in done)
+    assert lines[left_running.key].endswith("  RUNNING")
+    assert sum(line.endswith(("FINISHED", "RUNNING")) for line in lines.values()) == 4
+    stock = "3 of them FINISHED, 1 RUNNING from a driver that has stopped; sweep run would run 5"
+    assert f"in the store {uri}: {stock}" in out
+    assert main(["run", str(f), "--dry-run", "--tracking-uri", uri, "--only", "m=200"]) == 0  # none of them done
+    assert f"in the store {uri}: 0 of them FINISHED; sweep run would run 4" in capsys.readouterr().out
+
+    # A live driver (a process this test starts, with a fresh heartbeat) holds the sweep: sweep run would be
+    # refused.  (This process itself would not do: a driver's own pid is an earlier Driver of the same process.)
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    try:
+        claim = {
+            TAG_DRIVER: f"{socket.gethostname()}:{live.pid}",
+            TAG_DRIVER_PROCESS: process_identity(live.pid),
+            TAG_HEARTBEAT: f"{time.time():.0f}",
+        }
+        for k, v in claim.items():
+            tr.client.set_tag(parent, k, v)
+        assert main(["run", str(f), "--dry-run", "--tracking-uri", uri]) == 0
+        out = capsys.readouterr().out
+    finally:
+        live.kill()
+        live.wait()
+    assert f"1 RUNNING; sweep run would be refused: another driver ({claim[TAG_DRIVER]}) is running sweep" in out
+    after = [(r.info.run_id, r.info.status, dict(r.data.tags)) for r in tr.trial_runs(exp)]
+    assert after == before  # nothing written: no run marked FAILED, none started
+
+    # A store with no sweep of this name.
+    other = tmp_path / "other.yaml"
+    other.write_text(MINIMAL.replace("name: mc-quick", "name: never-run"))
+    assert main(["run", str(other), "--dry-run", "--tracking-uri", uri]) == 0
+    assert f"the store {uri} has no sweep named 'never-run': sweep run would run all 8" in capsys.readouterr().out
 
 
 def test_only_selects_part_of_the_grid_with_the_sweeps_own_keys_and_seeds():
