@@ -159,7 +159,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"{len(trials)} trials in {cells} cells{part}; sweep (MLflow experiment) {spec.name!r}")
         n_done = sum(t.key in done for t in trials)
         n_running = sum(t.key in running and t.key not in done for t in trials)
-        if not where.startswith("in "):
+        if "could not be read" in where:
+            print(f"{where}: what sweep run would do is not known")
+        elif not where.startswith("in "):
             print(f"{where}: sweep run would run all {len(trials)}")
         elif held is not None:
             print(f"{where}: {n_done} of them FINISHED, {n_running} RUNNING; sweep run would be refused: {held}")
@@ -247,6 +249,8 @@ def _stock(name: str, uri: str) -> tuple[set[str], set[str], str, str | None]:
         held = holder(tr, exp, name)
     except (TrackingUnreachable, TrackingError) as err:
         return set(), set(), f"the store {uri} could not be read ({err})", None
+    except Exception as err:  # a missing database driver, a server's error page: the listing still stands
+        return set(), set(), f"the store {uri} could not be read ({type(err).__name__}: {err})", None
     done = set(finished(runs))
     running = {r.data.tags.get(TAG_KEY, "") for r in runs if r.info.status == "RUNNING"} - done
     return done, running, f"in the store {uri}", held

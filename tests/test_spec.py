@@ -308,6 +308,12 @@ def test_a_dry_run_says_what_the_store_holds_and_what_sweep_run_would_do(make_sw
     other.write_text(MINIMAL.replace("name: mc-quick", "name: never-run"))
     assert main(["run", str(other), "--dry-run", "--tracking-uri", uri]) == 0
     assert f"the store {uri} has no sweep named 'never-run': sweep run would run all 8" in capsys.readouterr().out
+    # A store that cannot be read (nothing listens at the server's port): said in the line, not waited for.
+    from benchmarks.servers import free_port
+
+    assert main(["run", str(f), "--dry-run", "--tracking-uri", f"http://127.0.0.1:{free_port()}"]) == 0
+    assert "could not be read" in (last := capsys.readouterr().out.splitlines()[-1]), last
+    assert last.endswith(": what sweep run would do is not known")
 
 
 def test_only_selects_part_of_the_grid_with_the_sweeps_own_keys_and_seeds():
