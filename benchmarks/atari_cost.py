@@ -30,7 +30,7 @@ test of the model.
 Without such a run the model is back-tested on the one horizon the short trials hold: each completed
 (not diverged) short trial of at least ``2 * BACKTEST_HALF`` episodes predicts the steps of all its
 episodes from its first half, by the same rule (``backtest_ratio``), and the table gives the ratio of
-predicted to actual steps per game (``backtest_*``).  That tests a doubling of the horizon, not the 17 to
+predicted to actual steps per game (``backtest_*``).  That tests a doubling of the horizon, not the 12 to
 82 times that 10,000 episodes asked of the 1,000,000-frame trials of the training games, so it says how
 the rule does where learning is still under way, not what its error is at the paper's scale.
 """
