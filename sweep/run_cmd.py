@@ -149,7 +149,7 @@ def main(args: argparse.Namespace) -> int:
         if not trials:
             return 0
     if args.dry_run:
-        done, running, where, held = _stock(spec.name, tracking_uri_or_fail(args.tracking_uri))
+        done, running, where, held, read = _stock(spec.name, tracking_uri_or_fail(args.tracking_uri))
         for t in trials:
             mark = "  FINISHED" if t.key in done else "  RUNNING" if t.key in running else ""
             print(f"{t.key}  seed={t.config.seed}  hash_seed={t.config.resolved_hash_seed}{mark}")
@@ -158,10 +158,10 @@ def main(args: argparse.Namespace) -> int:
         part += " besides those of --trials-csv" if carried else ""
         print(f"{len(trials)} trials in {cells} cells{part}; sweep (MLflow experiment) {spec.name!r}")
         n_done = sum(t.key in done for t in trials)
-        n_running = sum(t.key in running and t.key not in done for t in trials)
-        if "could not be read" in where:
+        n_running = sum(t.key in running for t in trials)  # _stock leaves FINISHED keys out of running
+        if read is None:
             print(f"{where}: what sweep run would do is not known")
-        elif not where.startswith("in "):
+        elif not read:
             print(f"{where}: sweep run would run all {len(trials)}")
         elif held is not None:
             print(f"{where}: {n_done} of them FINISHED, {n_running} RUNNING; sweep run would be refused: {held}")
@@ -222,10 +222,12 @@ def main(args: argparse.Namespace) -> int:
     return stats.exit_code
 
 
-def _stock(name: str, uri: str) -> tuple[set[str], set[str], str, str | None]:
-    """What the store holds of sweep ``name``, for ``--dry-run``: (FINISHED keys, RUNNING keys, where, held).
+def _stock(name: str, uri: str) -> tuple[set[str], set[str], str, str | None, bool | None]:
+    """What the store holds of sweep ``name``, for ``--dry-run``: (FINISHED keys, RUNNING keys, where, held,
+    read).
 
-    ``where`` starts with "in " when the store was read; ``held`` says which driver runs the sweep now
+    ``read``: True when the sweep's runs were read, False when there is no store or no such sweep (nothing
+    is done), None when the store could not be read.  ``held`` says which driver runs the sweep now
     (``sweep.claims.holder``), None if none.  Reads only: a SQLite file that does not exist is not created
     (``where`` says so), and a server that does not answer within seconds is named, not waited for.
     """
@@ -233,7 +235,7 @@ def _stock(name: str, uri: str) -> tuple[set[str], set[str], str, str | None]:
 
     path = sqlite_path(uri)
     if path is not None and not path.is_file():
-        return set(), set(), f"no store at {path} yet", None
+        return set(), set(), f"no store at {path} yet", None, False
     from sweep.probes import TrackingUnreachable, wait_for_tracking_server
 
     try:
@@ -244,16 +246,16 @@ def _stock(name: str, uri: str) -> tuple[set[str], set[str], str, str | None]:
         tr = Tracking(uri)
         exp = tr.experiment_id(name, create=False)
         if exp is None:
-            return set(), set(), f"the store {uri} has no sweep named {name!r}", None
+            return set(), set(), f"the store {uri} has no sweep named {name!r}", None, False
         runs = tr.trial_runs(exp)
         held = holder(tr, exp, name)
     except (TrackingUnreachable, TrackingError) as err:
-        return set(), set(), f"the store {uri} could not be read ({err})", None
+        return set(), set(), f"the store {uri} could not be read ({err})", None, None
     except Exception as err:  # a missing database driver, a server's error page: the listing still stands
-        return set(), set(), f"the store {uri} could not be read ({type(err).__name__}: {err})", None
+        return set(), set(), f"the store {uri} could not be read ({type(err).__name__}: {err})", None, None
     done = set(finished(runs))
     running = {r.data.tags.get(TAG_KEY, "") for r in runs if r.info.status == "RUNNING"} - done
-    return done, running, f"in the store {uri}", held
+    return done, running, f"in the store {uri}", held, True
 
 
 def _detach_if_hung_up() -> None:
