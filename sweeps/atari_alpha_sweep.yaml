@@ -1,13 +1,15 @@
 # The alpha sweep on the 5 training games (Sec. 4.2.2: "We chose the step-size alpha using a parameter
 # sweep over the training games: we selected the best-performing alpha which never resulted in divergence
 # in the value function").  Both methods, m in {1,000, 5,000, 20,000}, alpha on a roughly log-spaced
-# 1-2-5 grid from 0.01 to 1.0 that contains the paper's values (0.01, 0.05, 0.2 for standard hashing,
-# 0.5 for tug-of-war).  alpha is divided by the number of active features k.
+# 1-2-5 grid that contains the paper's values (0.01, 0.05, 0.2 for standard hashing, 0.5 for tug-of-war).
+# alpha is divided by the number of active features k.  The grid first ran from 0.01; 0.002 and 0.005 were
+# added (keys and seeds of the other values unchanged) when standard hashing's selections at m = 1,000 and
+# 5,000 fell on 0.01, the lowest alpha run, so that the rule's choice is not an artefact of the grid's edge.
 #
 # Budget: a modest 1,000,000 emulator frames per trial (200,000 agent steps: 55 to several hundred episodes
 # depending on the game, not the paper's 10,000), 3 trials, so that divergence shows and the scores rank
 # the alphas.
-# 5 games x 2 methods x 3 m x 7 alpha x 3 trials = 630 trials.  Measured on 2026-12-23 (one 50,000-frame
+# 5 games x 2 methods x 3 m x 9 alpha x 3 trials = 810 trials (630 with the first grid's 7 alphas).  Measured on 2026-12-23 (one 50,000-frame
 # trial per game, m = 5,000, a sweep running at the lowest priority beside it): 724 (Freeway) to 1,351
 # (Asterix) agent steps per CPU second, mean 1,045, so about 195 s of one core per trial: 34 core-hours,
 # 17 hours on 2 cores, 33 minutes on 64.
@@ -17,6 +19,11 @@
 # can run later under the same name, keys and seeds:
 #
 #   sweep run sweeps/atari_alpha_sweep.yaml --only alpha=0.01,0.05,0.2,0.5,1.0 --only trial=0,1
+#
+# Then the grid's extension below the edge, where standard hashing's selection sat (40 trials):
+#
+#   sweep run sweeps/atari_alpha_sweep.yaml --only hashing=standard --only m=1000,5000 \
+#       --only alpha=0.002,0.005 --only trial=0,1
 #
 #   sweep run sweeps/atari_alpha_sweep.yaml
 #   sweep report sweeps/atari_alpha_sweep.yaml --out reports/atari_alpha_sweep
@@ -35,7 +42,7 @@ gamma: 0.999
 epsilon: 0.05
 hashing: [standard, tug_of_war]
 m: [1000, 5000, 20000]
-alpha: [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0]
+alpha: [0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0]
 episodes: 10000           # more than fit in the frame budget: max_frames ends every trial
 max_frames: 1000000
 eval_episodes: 0

@@ -487,6 +487,10 @@ def test_atari_presets_follow_the_paper_and_fit_their_budgets():
     # Its documented first part for 2 cores: the paper's alphas and the top, the first 2 of 3 trials.
     part = select_trials(alpha, ["alpha=0.01,0.05,0.2,0.5,1.0", "trial=0,1"])
     assert len(part) == 300 and {t.index for t in part} == {0, 1}
+    # The grid's extension below standard hashing's edge selections (part 9 of sweeps/long_runs.sh).
+    low = select_trials(alpha, ["hashing=standard", "m=1000,5000", "alpha=0.002,0.005", "trial=0,1"])
+    assert len(low) == 40 and {t.config.env_id for t in low} == {t.config.env_id for t in part}
+    assert not {t.key for t in low} & {t.key for t in part}
 
     # The method comparison on the training games: the paper's cases on new seeds, 10 trials of 1M frames.
     comparison = load_spec(REPO / "sweeps" / "atari_training_comparison.yaml")
