@@ -221,11 +221,7 @@ def main(args: argparse.Namespace) -> int:
                     "(a reading of 'diverge', not the paper's rule)"
                 )
                 print(_comparison_text(rep.comparison_out_of_range))
-            edges = rep.performance[rep.performance["alpha_edge"].fillna("") != ""]
-            for r in edges.itertuples():
-                print(
-                    f"note: {r.env_id}, {r.hashing}, m={r.m}: the selected alpha {r.alpha:g} is the {r.alpha_edge} run"
-                )
+            _edge_notes(rep.performance, lambda r: r.env_id)
             for env_id, level in rep.performance.groupby("env_id", sort=False)["random_agent_steps"].first().items():
                 print(f"random agent on {env_id}: {level:.1f} steps (mean of 500 episodes)")
         if not rep.welch.empty:
@@ -236,9 +232,7 @@ def main(args: argparse.Namespace) -> int:
                 "baseline, two-tailed Welch test at 99%"
             )
             print(rep.welch.to_string(index=False))
-            selection = rep.alpha_selection
-            for r in selection[selection["alpha_edge"].fillna("") != ""].itertuples() if not selection.empty else ():
-                print(f"note: Atari, {r.hashing}, m={r.m}: the selected alpha {r.alpha:g} is the {r.alpha_edge} run")
+            _edge_notes(rep.alpha_selection, lambda r: "Atari")
             mean_z = rep.scores.groupby(["hashing", "m", "alpha"])["z"].agg(["mean", "count"])
             print("\nmean inter-algorithm normalised score z per configuration (count = games with a score)")
             print(mean_z.reset_index().rename(columns={"mean": "mean_z", "count": "games"}).to_string(index=False))
@@ -249,3 +243,11 @@ def main(args: argparse.Namespace) -> int:
     if rep.parent_run_id:
         print(f"logged to the parent run {rep.parent_run_id} under report/")
     return 0
+
+
+def _edge_notes(rows, where) -> None:
+    """A note per selected alpha at an end of the alphas run (``alpha_edge``): its optimum may lie beyond the grid."""
+    if rows.empty:
+        return
+    for r in rows[rows["alpha_edge"].fillna("") != ""].itertuples():
+        print(f"note: {where(r)}, {r.hashing}, m={r.m}: the selected alpha {r.alpha:g} is the {r.alpha_edge} run")

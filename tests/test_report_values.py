@@ -172,3 +172,23 @@ def test_the_alpha_figure_plots_what_its_csv_holds(planted_report, tmp_path, mon
             drawn += 1
     close(fig)
     assert drawn == csv.groupby(["m", "hashing"]).ngroups == 4
+
+
+def test_edge_notes_name_each_selected_alpha_at_an_end_and_nothing_else(capsys):
+    from sweep.report_cmd import _edge_notes
+
+    rows = pd.DataFrame(
+        {
+            "env_id": ["MountainCar-v0"] * 3,
+            "hashing": ["standard", "tug_of_war", "standard"],
+            "m": [50, 50, 200],
+            "alpha": [0.01, 0.5, 0.1],
+            "alpha_edge": ["lowest", "highest", ""],
+        }
+    )
+    _edge_notes(rows, lambda r: r.env_id)
+    _edge_notes(rows.iloc[:0], lambda r: "Atari")
+    assert capsys.readouterr().out.splitlines() == [
+        "note: MountainCar-v0, standard, m=50: the selected alpha 0.01 is the lowest run",
+        "note: MountainCar-v0, tug_of_war, m=50: the selected alpha 0.5 is the highest run",
+    ]
