@@ -7,8 +7,8 @@ with 10 tilings of 9 x 9 from the fixed start, Acrobot with 48 tilings of 6^4.  
 repeated ``--rounds`` times, interleaved, and the median is reported.  Time is the process's CPU
 time, so that other work on a shared machine skews the ratios less (every path is single-threaded).
 
-1. **Paths**: ``run_trial`` on the compiled path (exact traces, the default, and the opt-in 0.01
-   cut-off), on the generic gymnasium path, and, on Mountain Car only, the minimal independent
+1. **Paths**: ``run_trial`` on the compiled path (exact accumulating traces, the default; exact replacing
+   traces, Figure 2's runs (a) and (b); and the opt-in 0.01 cut-off), on the generic gymnasium path, and, on Mountain Car only, the minimal independent
    kernel (``benchmarks.minimal_kernel``, the ceiling) and the pure-Python baseline.
 2. **Breakdown** (compiled, Mountain Car and Acrobot, tug-of-war): the per-step cost of one kernel
    that does progressively more of a step, along a fixed trajectory of the energy-pumping policy
@@ -198,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         for method in METHODS:
             run_trial(_config(env_id, method, episodes=2))
             run_trial(_config(env_id, method, episodes=2, trace_threshold=0.01))
+            run_trial(_config(env_id, method, episodes=2, traces="replacing"))
             _minimal_rate(method, 0.0)
             for level in range(1, 6):
                 agent, coder, start = _agent(env_id, method)
@@ -205,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     paths = {
         "compiled": lambda env_id, m: _trial_rate(env_id, m, args.seconds),
         "compiled, 0.01 cut-off": lambda env_id, m: _trial_rate(env_id, m, args.seconds, trace_threshold=0.01),
+        "compiled, replacing": lambda env_id, m: _trial_rate(env_id, m, args.seconds, traces="replacing"),
         "generic": lambda env_id, m: _trial_rate(env_id, m, args.seconds / 2, path="generic"),
     }
     rates: dict[tuple[str, str, str], list[float]] = {}
@@ -250,6 +252,9 @@ def main(argv: list[str] | None = None) -> int:
         },
         "exact_over_cut_off": {
             f"{e} {m}": med[(e, m, "compiled")] / med[(e, m, "compiled, 0.01 cut-off")] for e in ENVS for m in METHODS
+        },
+        "replacing_over_accumulating": {
+            f"{e} {m}": med[(e, m, "compiled, replacing")] / med[(e, m, "compiled")] for e in ENVS for m in METHODS
         },
         "ns_per_step": breakdown,
         "rounds": args.rounds,
