@@ -2,6 +2,8 @@
 # The long runs of docs/reproduction.md (issues 20 and 21), in parts that fit one sitting, in one order.
 #
 #   setsid nohup sweeps/long_runs.sh WAIT_PID SHA FIRST > /work/stores/long_runs.nohup 2>&1 < /dev/null &
+#   sweeps/long_runs.sh 0 x --list      # the plan, a numbered line per part
+#   sweeps/long_runs.sh 0 x --status    # the part that runs (or ran last) on this machine, and its progress
 #
 # WAIT_PID: a sweep already running on the cores (0 for none); SHA: the frozen code every trial runs on
 # (queue.sh); FIRST: the first part of PLAN to run, counting from 0 (the parts before it are in the committed
@@ -46,6 +48,20 @@ for i in $(seq 0 19); do PLAN+=("$ACRO --only m=100,153,235 --only trial=$(trial
 for i in $(seq 0 19); do PLAN+=("sweeps/mountain_car_paper_action_bias.yaml --only trial=$(trials "$i")"); done
 
 if [ "${first}" = "--list" ]; then for k in "${!PLAN[@]}"; do echo "$k ${PLAN[$k]}"; done; exit 0; fi
+# --status: which part runs (or ran last) and its progress line, from the queue log and the sweep's output.
+if [ "${first}" = "--status" ]; then
+  log=/work/stores/queue.log
+  [ -f "$log" ] || { echo "long_runs.sh: no $log: the plan has not run on this machine" >&2; exit 1; }
+  last=$(grep ' start ' "$log" | tail -1)
+  job=$(sed -E 's/^[^ ]+ start [0-9a-f]+ //; s/ --trials-csv .*//' <<< "$last")
+  for k in "${!PLAN[@]}"; do [ "${PLAN[$k]}" = "$job" ] && echo "part $k of $((${#PLAN[@]} - 1)): ${PLAN[$k]}"; done
+  echo "started: ${last%% *}, on commit $(awk '{print $3}' <<< "$last")"
+  grep -E ' (end|done|stopped)' "$log" | tail -1 | sed 's/^/last event: /'
+  if pgrep -f "sweep.cli run" > /dev/null; then state="running"; else state="not running"; fi
+  echo "sweep run: $state; its last progress line:"
+  tail -c 4000 /work/stores/sweep.out 2> /dev/null | tr '\r' '\n' | grep -v '^$' | tail -1
+  exit 0
+fi
 # A new machine may have none of the dependencies: every part would then fail at once, one after another.
 if ! python -c "import ale_py, gymnasium, mlflow, numba, pandas, ray" 2> /dev/null; then
   echo "long_runs.sh: the dependencies are not installed: pip install -e '$repo[dev]' first" >&2
