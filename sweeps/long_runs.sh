@@ -9,7 +9,8 @@
 # (queue.sh); FIRST: the first part of PLAN to run, counting from 0 (the parts before it are in the committed
 # trials.csv files).  After each part the cumulative report of its sweep file goes to /work/stores/reports/NAME,
 # with the committed docs/figures/NAME/trials.csv carried in (sweep report --trials-csv), so that a store lost
-# with its machine costs at most the part that was running.  Commit that folder as each part finishes.
+# with its machine costs at most the part that was running.  Commit that folder as each part finishes;
+# sweeps/report_into_docs.sh NAME copies the report, of a finished part or of one still running, into docs/figures/NAME.
 # Rerunning resumes: exactly once per trial, and a part already in the store or in the committed trials.csv
 # is a no-op.  SHA must know sweep run --trials-csv (50e4691 or later).
 #

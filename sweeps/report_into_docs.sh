@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Report a long run from the store of sweeps/long_runs.sh into its committed folder, docs/figures/NAME, at any
+# time (a part finished or not), so that a sitting's trials are committed before it ends:
+#
+#   sweeps/report_into_docs.sh NAME          # NAME: a sweep file's name, e.g. atari_alpha_sweep
+#
+# The committed trials.csv is carried in (--trials-csv), so trials from other machines stay in the report; the
+# committed random_play.csv is reused (an Atari report replays random play only when its folder has none).
+# The report goes to a temporary folder first and only the files it wrote are copied, so a report that fails
+# leaves docs/figures/NAME as it was.  It runs at the lowest priority beside a sweep.  Nothing is committed.
+set -euo pipefail
+name=${1:?usage: sweeps/report_into_docs.sh NAME (a sweep file under sweeps/, without .yaml)}
+repo=$(cd "$(dirname "$0")/.." && pwd)
+sweep_file=$repo/sweeps/$name.yaml
+docs=$repo/docs/figures/$name
+store=${STORE:-/work/stores/mlflow.db}
+[ -f "$sweep_file" ] || { echo "report_into_docs.sh: no sweep file $sweep_file" >&2; exit 2; }
+[ -f "$store" ] || { echo "report_into_docs.sh: no store at $store (set STORE=PATH)" >&2; exit 2; }
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+carried=()
+[ -f "$docs/trials.csv" ] && carried=(--trials-csv "$docs/trials.csv")
+[ -f "$docs/random_play.csv" ] && cp "$docs/random_play.csv" "$tmp/"
+(cd "$repo" && nice -n 15 python -m sweep.cli report "$sweep_file" --tracking-uri "sqlite:///$store" --out "$tmp" \
+  --include-incomplete --diverged-at-cap "${carried[@]}") > "$tmp/report.log" 2>&1 || {
+  echo "report_into_docs.sh: the report failed; docs/figures/$name is unchanged. Its output:" >&2
+  cat "$tmp/report.log" >&2
+  exit 1
+}
+mkdir -p "$docs"
+grep '^wrote ' "$tmp/report.log" | sed 's/^wrote //' | while read -r f; do cp "$f" "$docs/"; done
+grep -v '^wrote ' "$tmp/report.log"
+git -C "$repo" status --short -- "docs/figures/$name"
