@@ -53,9 +53,13 @@ if [ "${first}" = "--list" ]; then for k in "${!PLAN[@]}"; do echo "$k ${PLAN[$k
 if [ "${first}" = "--status" ]; then
   log=/work/stores/queue.log
   [ -f "$log" ] || { echo "long_runs.sh: no $log: the plan has not run on this machine" >&2; exit 1; }
-  last=$(grep ' start ' "$log" | tail -1)
+  last=$(grep ' start ' "$log" | tail -1 || true)
+  [ -n "$last" ] || { echo "long_runs.sh: $log has no start line yet" >&2; exit 1; }
   job=$(sed -E 's/^[^ ]+ start [0-9a-f]+ //; s/ --trials-csv .*//' <<< "$last")
-  for k in "${!PLAN[@]}"; do [ "${PLAN[$k]}" = "$job" ] && echo "part $k of $((${#PLAN[@]} - 1)): ${PLAN[$k]}"; done
+  part=""
+  for k in "${!PLAN[@]}"; do [ "${PLAN[$k]}" = "$job" ] && part=$k; done
+  if [ -n "$part" ]; then echo "part $part (parts 0 to $((${#PLAN[@]} - 1))): $job"
+  else echo "the last start is not a part of this plan (run by hand?): $job"; fi
   echo "started: ${last%% *}, on commit $(awk '{print $3}' <<< "$last")"
   grep -E ' (end|done|stopped)' "$log" | tail -1 | sed 's/^/last event: /'
   if pgrep -f "sweep.cli run" > /dev/null; then state="running"; else state="not running"; fi

@@ -7,13 +7,15 @@
 # The committed trials.csv is carried in (--trials-csv), so trials from other machines stay in the report; the
 # committed random_play.csv is reused (an Atari report replays random play only when its folder has none).
 # The report goes to a temporary folder first and only the files it wrote are copied, so a report that fails
-# leaves docs/figures/NAME as it was.  It runs at the lowest priority beside a sweep.  Nothing is committed.
+# leaves docs/figures/NAME as it was; each file is renamed into place, so that a sweep reading trials.csv at that
+# moment reads the old file or the new one, never half of one.  Files an older report wrote and this one did
+# not stay as they are.  It runs at the lowest priority beside a sweep.  Nothing is committed.
 set -euo pipefail
 name=${1:?usage: sweeps/report_into_docs.sh NAME (a sweep file under sweeps/, without .yaml)}
 repo=$(cd "$(dirname "$0")/.." && pwd)
 sweep_file=$repo/sweeps/$name.yaml
 docs=$repo/docs/figures/$name
-store=${STORE:-/work/stores/mlflow.db}
+store=$(realpath -m "${STORE:-/work/stores/mlflow.db}")
 [ -f "$sweep_file" ] || { echo "report_into_docs.sh: no sweep file $sweep_file" >&2; exit 2; }
 [ -f "$store" ] || { echo "report_into_docs.sh: no store at $store (set STORE=PATH)" >&2; exit 2; }
 tmp=$(mktemp -d)
@@ -28,6 +30,14 @@ carried=()
   exit 1
 }
 mkdir -p "$docs"
-grep '^wrote ' "$tmp/report.log" | sed 's/^wrote //' | while read -r f; do cp "$f" "$docs/"; done
-grep -v '^wrote ' "$tmp/report.log"
+sed -n 's/^wrote //p' "$tmp/report.log" > "$tmp/wrote.txt"
+if [ ! -s "$tmp/wrote.txt" ]; then
+  cat "$tmp/report.log"
+  echo "report_into_docs.sh: the report wrote no file; docs/figures/$name is unchanged" >&2
+  exit 1
+fi
+# Stage every file beside its destination first, then rename: a failed copy leaves the folder as it was.
+while IFS= read -r f; do cp "$f" "$docs/.$(basename "$f").new"; done < "$tmp/wrote.txt"
+while IFS= read -r f; do mv -f "$docs/.$(basename "$f").new" "$docs/$(basename "$f")"; done < "$tmp/wrote.txt"
+sed '/^wrote /d' "$tmp/report.log"
 git -C "$repo" status --short -- "docs/figures/$name"
