@@ -618,6 +618,9 @@ def make_agent_state(
     ``action_bias`` is the ablation of one unhashed, unsigned weight per action, always active: the
     table then has ``n_actions`` more weights, after the hashed ones, and phi~(s, a) one more entry.
     """
+    if not np.isfinite(divergence_limit) or divergence_limit <= 0:
+        # The kernels rely on learning stopping before any value is infinite (``_materialise`` adds 0 * g).
+        raise ValueError(f"divergence_limit must be a positive finite number, not {divergence_limit!r}")
     size = table_size(hasher.m, n_actions, layout, action_bias)  # refuses a layout not in agents.table.LAYOUTS
     shared = layout == "shared"
     max_active += 1 if action_bias else 0

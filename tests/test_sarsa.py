@@ -317,3 +317,19 @@ def test_bytes_per_weight_covers_every_array_the_size_of_the_table():
     per_weight = sum(a.itemsize for a in state if isinstance(a, np.ndarray) and a.shape == (m,))
     assert per_weight == 40  # base, trace, trace_g (float64), live, slot (int64)
     assert per_weight <= BYTES_PER_WEIGHT
+
+
+@pytest.mark.parametrize("limit", [np.inf, np.nan, 0.0, -1.0])
+def test_a_divergence_limit_that_is_not_a_positive_finite_number_is_refused(limit):
+    from agents.sarsa import make_agent_state
+
+    with pytest.raises(ValueError, match="divergence_limit"):
+        make_agent_state(
+            3, Hasher("standard", 50, 0), alpha=0.1, gamma=1.0, lambda_=0.9, epsilon=0.0, divergence_limit=limit
+        )
+    assert (
+        make_agent_state(
+            3, Hasher("standard", 50, 0), alpha=0.1, gamma=1.0, lambda_=0.9, epsilon=0.0, divergence_limit=1e9
+        ).settings.divergence_limit
+        == 1e9
+    )
