@@ -8,8 +8,9 @@ repeated ``--rounds`` times, interleaved, and the median is reported.  Time is t
 time, so that other work on a shared machine skews the ratios less (every path is single-threaded).
 
 1. **Paths**: ``run_trial`` on the compiled path (exact accumulating traces, the default; exact replacing
-   traces, Figure 2's runs (a) and (b); and the opt-in 0.01 cut-off), on the generic gymnasium path, and, on Mountain Car only, the minimal independent
-   kernel (``benchmarks.minimal_kernel``, the ceiling) and the pure-Python baseline.
+   traces, Figure 2's runs (a) and (b); and the opt-in 0.01 cut-off), on the generic gymnasium path, and,
+   on Mountain Car only, the minimal independent kernel (``benchmarks.minimal_kernel``, the ceiling) and
+   the pure-Python baseline.
 2. **Breakdown** (compiled, Mountain Car and Acrobot, tug-of-war): the per-step cost of one kernel
    that does progressively more of a step, along a fixed trajectory of the energy-pumping policy
    (Mountain Car) or alternating torques (Acrobot): dynamics; + tile coding; + hash look-up; + Q of
