@@ -546,3 +546,17 @@ def test_a_report_rebuilt_from_its_committed_files_carries_the_learning_curves(r
     assert "the Atari learning curves leave out" in capsys.readouterr().out
     assert not (tmp_path / "no-curves" / "learning_curves.csv").exists()
     assert (tmp_path / "no-curves" / "welch.csv").read_text() == (out / "welch.csv").read_text()
+
+
+def test_an_alpha_scored_on_fewer_games_than_the_sweep_is_not_selected():
+    from sweep.report.atari import atari_alpha_selection
+
+    rows = [("A", 0.01, 0.5), ("B", 0.01, 0.5), ("C", 0.01, 0.5), ("A", 0.005, 0.9), ("B", 0.005, 0.9)]
+    scores = pd.DataFrame(
+        [{"game": g, "hashing": "standard", "m": 1000, "alpha": a, "z": z, "diverged": 0} for g, a, z in rows]
+    )
+    sel = atari_alpha_selection(scores).set_index("alpha")
+    assert sel.loc[0.01, "selected"] and not sel.loc[0.005, "selected"]
+    assert sel.loc[0.005, "games"] == 2 and sel.loc[0.01, "alpha_edge"] == "highest"
+    complete = pd.concat([scores, scores.iloc[[3]].assign(game="C")])
+    assert atari_alpha_selection(complete).set_index("alpha").loc[0.005, "selected"]

@@ -161,7 +161,9 @@ def atari_alpha_selection(scores: pd.DataFrame) -> pd.DataFrame:
     best-performing alpha which never resulted in divergence in the value function."  Here: among
     the alphas of a (hashing, m) with no diverged trial on any game, the one with the highest mean
     over the games of ``z`` (``normalized_scores`` over all the sweep's configurations), ties going
-    to the smaller alpha.  A (hashing, m) whose every alpha diverged somewhere has no selection.
+    to the smaller alpha.  A (hashing, m) whose every alpha diverged somewhere has no selection.  An alpha
+    scored on fewer games than the sweep has (a part still running: ``--include-incomplete``) is not
+    selected, because its mean is over other games than the rest's.
 
     :returns: one row per (hashing, m, alpha): ``games`` (with a score), ``diverged_games``,
         ``mean_z``, ``selected`` (bool), ``alpha_edge`` (on the selected row, ``lowest`` or ``highest``
@@ -182,9 +184,10 @@ def atari_alpha_selection(scores: pd.DataFrame) -> pd.DataFrame:
     ).reset_index()
     out["selected"] = False
     out["alpha_edge"] = ""
+    n_games = scores["game"].nunique()
     for _, idx in out.groupby(["hashing", "m"]).groups.items():
         run = out.loc[idx]
-        ok = run[(run["diverged_games"] == 0) & (run["games"] > 0)]
+        ok = run[(run["diverged_games"] == 0) & (run["games"] == n_games)]
         if not ok.empty:
             best = ok.sort_values(["mean_z", "alpha"], ascending=[False, True]).index[0]
             out.loc[best, "selected"] = True
