@@ -9,10 +9,11 @@
 # Budget: a modest 1,000,000 emulator frames per trial (200,000 agent steps: 55 to several hundred episodes
 # depending on the game, not the paper's 10,000), 3 trials, so that divergence shows and the scores rank
 # the alphas.
-# 5 games x 2 methods x 3 m x 9 alpha x 3 trials = 810 trials (630 with the first grid's 7 alphas).  Measured on 2026-12-23 (one 50,000-frame
-# trial per game, m = 5,000, a sweep running at the lowest priority beside it): 724 (Freeway) to 1,351
-# (Asterix) agent steps per CPU second, mean 1,045, so about 195 s of one core per trial: 34 core-hours,
-# 17 hours on 2 cores, 33 minutes on 64.
+# 5 games x 2 methods x 3 m x 9 alpha x 3 trials = 810 trials (630 with the first grid's 7 alphas).
+# Measured on 2026-12-23 (one 50,000-frame trial per game, m = 5,000, a sweep running at the lowest
+# priority beside it): 724 (Freeway) to 1,351 (Asterix) agent steps per CPU second, mean 1,045, so about
+# 195 s of one core per trial: 44 core-hours, 22 hours on 2 cores, 41 minutes on 64.  The trials run since
+# took 336 s on average (docs/reproduction.md), which makes it about 76 core-hours.
 #
 # On 2 cores, its first part (issue 21: about 10 hours): the paper's four alphas and the grid's top, and
 # the first 2 of the 3 trials, 300 trials, about 16 core-hours.  The rest (alpha 0.02 and 0.1, trial 2)
