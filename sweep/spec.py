@@ -221,10 +221,12 @@ def select_trials(spec: SweepSpec, only: Sequence[str]) -> tuple[Trial, ...]:
         for v in values:
             if not any(_same_value(v, h) for h in have[key]):
                 raise SpecError("--only", f"{key}={v} matches no cell of this file ({key}: {', '.join(have[key])})")
+    # A key has few distinct values: match them once, not once per trial (11,200-trial files).
+    matching = {k: {h for h in have[k] if any(_same_value(v, h) for v in vs)} for k, vs in wanted.items()}
     picked = tuple(
         t
         for t, named in zip(spec.trials, per_trial, strict=True)
-        if all(any(_same_value(v, named[k]) for v in vs) for k, vs in wanted.items())
+        if all(named[k] in matching[k] for k in wanted)
     )
     if not picked:
         raise SpecError("--only", f"no cell of this file matches all of {' '.join(only)}")

@@ -1,0 +1,104 @@
+"""The long-run plan of ``sweeps/long_runs.sh`` and the refusals of ``sweeps/report_into_docs.sh``.
+
+A part of the plan with a typo in its ``--only`` selection would fail only when the plan reaches it,
+hours or sittings later, and a part left out would leave a run short of its 100 trials per cell with
+nothing to say so.  These tests read the plan the script prints (``--list``, which starts no Python and
+touches no store) and select each part's trials from its sweep file with the CLI's own selector.
+"""
+
+from __future__ import annotations
+
+import functools
+import shlex
+import subprocess
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from sweep.spec import SweepSpec, load_spec, select_trials
+
+REPO = Path(__file__).resolve().parent.parent
+LONG_RUNS = REPO / "sweeps" / "long_runs.sh"
+REPORT_INTO_DOCS = REPO / "sweeps" / "report_into_docs.sh"
+
+
+def _plan() -> list[tuple[int, str, list[str]]]:
+    """(part number, sweep file, its --only items) for each line of ``long_runs.sh --list``."""
+    command = ["bash", str(LONG_RUNS), "0", "x", "--list"]
+    out = subprocess.run(command, capture_output=True, text=True, check=True, timeout=60)
+    parts = []
+    for line in out.stdout.splitlines():
+        number, *words = shlex.split(line)
+        sweep_file, rest = words[0], words[1:]
+        assert all(w == "--only" for w in rest[0::2]), f"part {number}: only --only selections are expected: {line}"
+        parts.append((int(number), sweep_file, rest[1::2]))
+    return parts
+
+
+@pytest.fixture(scope="module")
+def plan_trials() -> list[tuple[int, str, tuple[str, ...]]]:
+    """(part, sweep file, the trial keys it selects) for every part; a bad selection raises here."""
+    return [(n, f, tuple(t.key for t in select_trials(_spec(f), only))) for n, f, only in _plan()]
+
+
+@functools.cache
+def _spec(sweep_file: str) -> SweepSpec:
+    return load_spec(REPO / sweep_file)  # an 11,200-trial file takes about 1 s
+
+
+def test_the_plan_is_numbered_in_order_and_every_part_selects_trials(plan_trials):
+    assert [n for n, _, _ in plan_trials] == list(range(len(plan_trials)))
+    empty = [n for n, _, keys in plan_trials if not keys]
+    assert not empty, f"parts selecting no trial: {empty}"
+
+
+def test_no_trial_is_in_two_parts(plan_trials):
+    # Resume would make a repeat a no-op, but a repeat means another trial the plan meant to run is missing.
+    seen = Counter((f, k) for _, f, keys in plan_trials for k in keys)
+    twice = [key for key, count in seen.items() if count > 1]
+    assert not twice, f"{len(twice)} trials in more than one part, e.g. {twice[:3]}"
+
+
+@pytest.mark.parametrize(
+    ("sweep_file", "only"),
+    [
+        # Run (a) of issue 20: Mountain Car with replacing traces, every m, 100 trials per cell.
+        ("sweeps/mountain_car_paper_replacing.yaml", []),
+        # Run (b): the book's Acrobot at the three smallest m, 100 trials per cell.
+        ("sweeps/acrobot_book_paper_replacing.yaml", ["m=100,153,235"]),
+        # Run (c): the action-bias variant, 100 trials per cell.
+        ("sweeps/mountain_car_paper_action_bias.yaml", []),
+        # Issue 21's method comparison, every game and case.
+        ("sweeps/atari_training_comparison.yaml", []),
+    ],
+)
+def test_the_plan_runs_each_long_run_whole(plan_trials, sweep_file, only):
+    wanted = {t.key for t in select_trials(_spec(sweep_file), only)}
+    planned = {k for _, f, keys in plan_trials if f == sweep_file for k in keys}
+    assert planned == wanted, (
+        f"{sweep_file}: {len(wanted - planned)} trials not in the plan, {len(planned - wanted)} planned beyond it"
+    )
+
+
+def _report_into_docs(*args: str, store: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        ["bash", str(REPORT_INTO_DOCS), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={"PATH": "/usr/bin:/bin", "STORE": store},
+    )
+
+
+def test_report_into_docs_refuses_an_unknown_sweep_and_a_missing_store(tmp_path):
+    before = sorted(p.name for p in (REPO / "docs" / "figures").iterdir())
+    store = tmp_path / "mlflow.db"
+    store.write_bytes(b"")  # exists: only the sweep name is wrong
+    unknown = _report_into_docs("no_such_sweep", store=str(store))
+    assert unknown.returncode == 2, unknown.stderr
+    assert "no sweep file" in unknown.stderr and "no_such_sweep.yaml" in unknown.stderr
+    missing = _report_into_docs("atari_alpha_sweep", store=str(tmp_path / "absent.db"))
+    assert missing.returncode == 2, missing.stderr
+    assert "no store at" in missing.stderr and "STORE=PATH" in missing.stderr
+    assert sorted(p.name for p in (REPO / "docs" / "figures").iterdir()) == before
