@@ -224,9 +224,7 @@ def select_trials(spec: SweepSpec, only: Sequence[str]) -> tuple[Trial, ...]:
     # A key has few distinct values: match them once, not once per trial (11,200-trial files).
     matching = {k: {h for h in have[k] if any(_same_value(v, h) for v in vs)} for k, vs in wanted.items()}
     picked = tuple(
-        t
-        for t, named in zip(spec.trials, per_trial, strict=True)
-        if all(named[k] in matching[k] for k in wanted)
+        t for t, named in zip(spec.trials, per_trial, strict=True) if all(named[k] in matching[k] for k in wanted)
     )
     if not picked:
         raise SpecError("--only", f"no cell of this file matches all of {' '.join(only)}")

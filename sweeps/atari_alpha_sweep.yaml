@@ -5,15 +5,16 @@
 # alpha is divided by the number of active features k.  The grid first ran from 0.01; 0.002 and 0.005 were
 # added (keys and seeds of the other values unchanged) when standard hashing's selections at m = 1,000 and
 # 5,000 fell on 0.01, the lowest alpha run, so that the rule's choice is not an artefact of the grid's edge.
+# At m = 1,000 the selection then fell on 0.002, the new lowest, so 0.0005 and 0.001 were added the same way.
 #
 # Budget: a modest 1,000,000 emulator frames per trial (200,000 agent steps: 55 to several hundred episodes
 # depending on the game, not the paper's 10,000), 3 trials, so that divergence shows and the scores rank
 # the alphas.
-# 5 games x 2 methods x 3 m x 9 alpha x 3 trials = 810 trials (630 with the first grid's 7 alphas).
+# 5 games x 2 methods x 3 m x 11 alpha x 3 trials = 990 trials (630 with the first grid's 7 alphas).
 # Measured on 2026-12-23 (one 50,000-frame trial per game, m = 5,000, a sweep running at the lowest
 # priority beside it): 724 (Freeway) to 1,351 (Asterix) agent steps per CPU second, mean 1,045, so about
-# 195 s of one core per trial: 44 core-hours, 22 hours on 2 cores, 41 minutes on 64.  The trials run since
-# took 336 s on average (docs/reproduction.md), which makes it about 76 core-hours.
+# 195 s of one core per trial: 54 core-hours, 27 hours on 2 cores, 50 minutes on 64.  The trials run since
+# took 336 s on average (docs/reproduction.md), which makes it about 92 core-hours.
 #
 # On 2 cores, its first part (issue 21: about 10 hours): the paper's four alphas and the grid's top, and
 # the first 2 of the 3 trials, 300 trials, about 16 core-hours.  The rest (alpha 0.02 and 0.1, trial 2)
@@ -25,6 +26,11 @@
 #
 #   sweep run sweeps/atari_alpha_sweep.yaml --only hashing=standard --only m=1000,5000 \
 #       --only alpha=0.002,0.005 --only trial=0,1
+#
+# and its second step, where the selection at m = 1,000 then sat (20 trials):
+#
+#   sweep run sweeps/atari_alpha_sweep.yaml --only hashing=standard --only m=1000 \
+#       --only alpha=0.0005,0.001 --only trial=0,1
 #
 #   sweep run sweeps/atari_alpha_sweep.yaml
 #   sweep report sweeps/atari_alpha_sweep.yaml --out reports/atari_alpha_sweep
@@ -43,7 +49,7 @@ gamma: 0.999
 epsilon: 0.05
 hashing: [standard, tug_of_war]
 m: [1000, 5000, 20000]
-alpha: [0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0]
+alpha: [0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0]
 episodes: 10000           # more than fit in the frame budget: max_frames ends every trial
 max_frames: 1000000
 eval_episodes: 0

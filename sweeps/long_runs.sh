@@ -29,6 +29,9 @@ ALPHA_PART="--only alpha=0.01,0.05,0.2,0.5,1.0 --only trial=0,1"  # the trim of 
 # Part 9, added while part 8 ran: standard hashing's selected alpha at m = 1,000 and 5,000 was the grid's lowest
 # (0.01) after four games, so the grid goes down to 0.002 there, on all 5 games, before the comparison uses it.
 ALPHA_LOW="--only hashing=standard --only m=1000,5000 --only alpha=0.002,0.005 --only trial=0,1"
+# Part 10, added after part 9: at m = 1,000 the selection then fell on 0.002, the new lowest, so the grid goes
+# down two more steps there.
+ALPHA_LOWER="--only hashing=standard --only m=1000 --only alpha=0.0005,0.001 --only trial=0,1"
 COMPARE=sweeps/atari_training_comparison.yaml
 GAMES=(Freeway Seaquest SpaceInvaders Asterix BeamRider)
 trials() { seq -s, $((5 * $1)) $((5 * $1 + 4)); }  # part K of a 100-trial file: trials 5K..5K+4
@@ -43,8 +46,9 @@ PLAN+=("$FIVE --only hashing=tug_of_war --only alpha=0.5")            # 3
 PLAN+=("$MC --only trial=$(trials 1)")                                # 4
 for i in 1 2 3 4; do PLAN+=("$ALPHA $ALPHA_PART --only env_id=ALE/${GAMES[$i]}-v5"); done  # 5-8
 PLAN+=("$ALPHA $ALPHA_LOW")                                                                # 9
-for i in 0 1 2 3 4; do PLAN+=("$COMPARE --only env_id=ALE/${GAMES[$i]}-v5"); done          # 10-14
-for i in $(seq 2 19); do PLAN+=("$MC --only trial=$(trials "$i")"); done                   # 15-32
+PLAN+=("$ALPHA $ALPHA_LOWER")                                                              # 10
+for i in 0 1 2 3 4; do PLAN+=("$COMPARE --only env_id=ALE/${GAMES[$i]}-v5"); done          # 11-15
+for i in $(seq 2 19); do PLAN+=("$MC --only trial=$(trials "$i")"); done                   # 16-33
 for i in $(seq 0 19); do PLAN+=("$ACRO --only m=100,153,235 --only trial=$(trials "$i")"); done
 for i in $(seq 0 19); do PLAN+=("sweeps/mountain_car_paper_action_bias.yaml --only trial=$(trials "$i")"); done
 

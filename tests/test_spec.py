@@ -491,6 +491,10 @@ def test_atari_presets_follow_the_paper_and_fit_their_budgets():
     low = select_trials(alpha, ["hashing=standard", "m=1000,5000", "alpha=0.002,0.005", "trial=0,1"])
     assert len(low) == 40 and {t.config.env_id for t in low} == {t.config.env_id for t in part}
     assert not {t.key for t in low} & {t.key for t in part}
+    # Its second step, at m = 1,000 only (part 10).
+    lower = select_trials(alpha, ["hashing=standard", "m=1000", "alpha=0.0005,0.001", "trial=0,1"])
+    assert len(lower) == 20 and {t.config.env_id for t in lower} == {t.config.env_id for t in part}
+    assert not {t.key for t in lower} & ({t.key for t in part} | {t.key for t in low})
 
     # The method comparison on the training games: the paper's cases on new seeds, 10 trials of 1M frames.
     comparison = load_spec(REPO / "sweeps" / "atari_training_comparison.yaml")
