@@ -5,16 +5,18 @@
 # Its seed is not the alpha sweep's (2012): the comparison's trials are new draws, not the ones the
 # alpha was selected on, so that a selected alpha is not judged on the trials that selected it.
 # When the alpha sweep selects other alphas, add them as cases here: the 6 paper cases keep their keys
-# and seeds, and only the new cells run.
+# and seeds, and only the new cells run.  The last 6 cases are the alpha sweep's selections by the paper's
+# rule (docs/figures/atari_alpha_sweep/alpha_selection.csv, final on 2026-12-24 after the grid's two
+# extensions below 0.01): none is one of the paper's 6.
 #
-# Budget: 5 games x 6 configurations x 10 trials = 300 trials of about 195 s of one core each (1,045
-# agent steps per CPU second on average over the 5 games, measured 2026-12-23): about 16 core-hours,
-# 8 hours on 2 cores.
+# Budget: 5 games x 12 configurations x 10 trials = 600 trials.  Sized at 195 s of one core each (1,045
+# agent steps per CPU second on average over the 5 games, measured 2026-12-23) that is 33 core-hours; the
+# alpha sweep's trials took 336 s on average, which makes it about 56 core-hours, 28 hours on 2 cores.
 #
 #   sweep run sweeps/atari_training_comparison.yaml
 #   sweep report sweeps/atari_training_comparison.yaml --out reports/atari_training_comparison
 name: atari_training_comparison
-description: "Atari, the paper's 6 configurations on the 5 training games, 10 trials of 1,000,000 frames."
+description: "Atari, the paper's 6 configurations and the alpha sweep's 6 on the 5 training games, 10 trials of 1,000,000 frames."
 seed: 2013
 env:
   id: [ALE/Asterix-v5, ALE/BeamRider-v5, ALE/Freeway-v5, ALE/Seaquest-v5, ALE/SpaceInvaders-v5]
@@ -30,6 +32,13 @@ cases:
   - {hashing: tug_of_war, m: 1000,  alpha: 0.5}
   - {hashing: tug_of_war, m: 5000,  alpha: 0.5}
   - {hashing: tug_of_war, m: 20000, alpha: 0.5}
+  # the alpha sweep's selections (sweeps/atari_alpha_sweep.yaml)
+  - {hashing: standard,   m: 1000,  alpha: 0.001}
+  - {hashing: standard,   m: 5000,  alpha: 0.01}
+  - {hashing: standard,   m: 20000, alpha: 0.05}
+  - {hashing: tug_of_war, m: 1000,  alpha: 0.2}
+  - {hashing: tug_of_war, m: 5000,  alpha: 0.05}
+  - {hashing: tug_of_war, m: 20000, alpha: 0.2}
 episodes: 10000           # more than fit in the frame budget: max_frames ends every trial
 max_frames: 1000000
 eval_episodes: 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import os
 import re
@@ -496,9 +497,17 @@ def test_atari_presets_follow_the_paper_and_fit_their_budgets():
     assert len(lower) == 20 and {t.config.env_id for t in lower} == {t.config.env_id for t in part}
     assert not {t.key for t in lower} & ({t.key for t in part} | {t.key for t in low})
 
-    # The method comparison on the training games: the paper's cases on new seeds, 10 trials of 1M frames.
+    # The method comparison on the training games: the paper's cases and every alpha the committed alpha
+    # sweep selects (issue 21: "run the selected 6 as well"), on new seeds, 10 trials of 1M frames.
     comparison = load_spec(REPO / "sweeps" / "atari_training_comparison.yaml")
-    assert {(t.config.hashing, t.config.m, t.config.alpha) for t in comparison.trials} == PAPER_CASES
+    with open(REPO / "docs" / "figures" / "atari_alpha_sweep" / "alpha_selection.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    selected = {(r["hashing"], int(r["m"]), float(r["alpha"])) for r in rows if r["selected"] == "True"}
+    assert len(selected) == 6 and not any(r["alpha_edge"] for r in rows if r["selected"] == "True")
+    cases = {(t.config.hashing, t.config.m, t.config.alpha) for t in comparison.trials}
+    assert PAPER_CASES | selected <= cases
+    # Nothing else: a case is the paper's or was selected at some point, so it is on the alpha sweep's grid.
+    assert cases <= {(t.config.hashing, t.config.m, t.config.alpha) for t in alpha.trials}
     assert {t.config.env_id for t in comparison.trials} == {t.config.env_id for t in alpha.trials}
     assert comparison.trials_per_cell == 10 and {t.config.max_frames for t in comparison.trials} == {1_000_000}
     shared = {t.key for t in comparison.trials} & {t.key for t in alpha.trials}
