@@ -91,7 +91,7 @@ def _report_into_docs(*args: str, store: str) -> subprocess.CompletedProcess[str
     )
 
 
-def test_report_into_docs_refuses_an_unknown_sweep_and_a_missing_store(tmp_path):
+def test_report_into_docs_refuses_an_unknown_sweep_a_missing_store_and_a_bad_alpha_source(tmp_path):
     before = sorted(p.name for p in (REPO / "docs" / "figures").iterdir())
     store = tmp_path / "mlflow.db"
     store.write_bytes(b"")  # exists: only the sweep name is wrong
@@ -101,4 +101,9 @@ def test_report_into_docs_refuses_an_unknown_sweep_and_a_missing_store(tmp_path)
     missing = _report_into_docs("atari_alpha_sweep", store=str(tmp_path / "absent.db"))
     assert missing.returncode == 2, missing.stderr
     assert "no store at" in missing.stderr and "STORE=PATH" in missing.stderr
+    # --alpha-from takes 'paper' or a file that exists, and nothing else follows it.
+    for args in (["--alpha-from"], ["--alpha-from", str(tmp_path / "absent.csv")], ["--alpha", "paper"]):
+        bad = _report_into_docs("atari_training_comparison", *args, store=str(store))
+        assert bad.returncode == 2, (args, bad.stderr)
+        assert "--alpha-from" in bad.stderr
     assert sorted(p.name for p in (REPO / "docs" / "figures").iterdir()) == before
