@@ -5,6 +5,8 @@
 #   sweeps/long_runs.sh 0 x --list      # the plan, a numbered line per part
 #   sweeps/long_runs.sh 0 x --status    # the part that runs (or ran last) on this machine, and its progress
 #
+# Everything it keeps (store, queue log, sweep output, reports, frozen code) is under STORES, /work/stores unless set.
+#
 # WAIT_PID: a sweep already running on the cores (0 for none); SHA: the frozen code every trial runs on
 # (queue.sh); FIRST: the first part of PLAN to run, counting from 0 (the parts before it are in the committed
 # trials.csv files).  After each part the cumulative report of its sweep file goes to /work/stores/reports/NAME,
@@ -21,6 +23,7 @@
 # before it is done, so interleaving only delayed the Atari issue by the Mountain Car parts between, about
 # 13 hours, and finished Figure 2 no sooner.  Run (a)'s 5- and 10-trial figures decide nothing either.
 wait_pid=$1; sha=$2; first=${3:-0}
+stores=${STORES:-/work/stores}  # the store, the queue log and the frozen code; STORES=DIR elsewhere
 here=$(cd "$(dirname "$0")" && pwd); repo=$(dirname "$here")
 MC=sweeps/mountain_car_paper_replacing.yaml
 ACRO=sweeps/acrobot_book_paper_replacing.yaml
@@ -55,7 +58,7 @@ for i in $(seq 0 19); do PLAN+=("sweeps/mountain_car_paper_action_bias.yaml --on
 if [ "${first}" = "--list" ]; then for k in "${!PLAN[@]}"; do echo "$k ${PLAN[$k]}"; done; exit 0; fi
 # --status: which part runs (or ran last) and its progress line, from the queue log and the sweep's output.
 if [ "${first}" = "--status" ]; then
-  log=/work/stores/queue.log
+  log="$stores/queue.log"
   [ -f "$log" ] || { echo "long_runs.sh: no $log: the plan has not run on this machine" >&2; exit 1; }
   last=$(grep ' start ' "$log" | tail -1 || true)
   [ -n "$last" ] || { echo "long_runs.sh: $log has no start line yet" >&2; exit 1; }
@@ -68,7 +71,7 @@ if [ "${first}" = "--status" ]; then
   grep -E ' (end|done|stopped)' "$log" | tail -1 | sed 's/^/last event: /'
   if pgrep -f "sweep.cli run" > /dev/null; then state="running"; else state="not running"; fi
   echo "sweep run: $state; its last progress line:"
-  tail -c 4000 /work/stores/sweep.out 2> /dev/null | tr '\r' '\n' | grep -v '^$' | tail -1
+  tail -c 4000 "$stores/sweep.out" 2> /dev/null | tr '\r' '\n' | grep -v '^$' | tail -1
   exit 0
 fi
 # A new machine may have none of the dependencies: every part would then fail at once, one after another.
@@ -78,7 +81,7 @@ if ! python -c "import ale_py, gymnasium, mlflow, numba, pandas, ray" 2> /dev/nu
 fi
 # A pid of 0 (or none) means nothing to wait for; kill -0 0 would test our own process group and wait forever.
 if [ "${wait_pid:-0}" -gt 0 ]; then while kill -0 "$wait_pid" 2>/dev/null; do sleep 20; done; fi
-mkdir -p /work/stores/reports
+mkdir -p "$stores/reports"
 for k in $(seq "$first" $((${#PLAN[@]} - 1))); do
   read -r -a job <<< "${PLAN[$k]}"
   name=$(basename "${job[0]}" .yaml)
@@ -87,15 +90,15 @@ for k in $(seq "$first" $((${#PLAN[@]} - 1))); do
   [ -f "$repo/docs/figures/$name/trials.csv" ] && carried=(--trials-csv "$repo/docs/figures/$name/trials.csv")
   "$here/queue.sh" "$sha" "${job[@]}" "${carried[@]}"
   # The report runs on the checkout's code: it reads results, which the frozen code made.
-  (cd "$repo" && nice -n 15 python -m sweep.cli report "${job[0]}" --tracking-uri sqlite:////work/stores/mlflow.db \
-    --out "/work/stores/reports/$name" --diverged-at-cap --include-incomplete "${carried[@]}") \
-    > "/work/stores/reports/$name.log" 2>&1
-  echo "$(date -u +%FT%TZ) part $k done and reported (rc=$?): ${PLAN[$k]}" >> /work/stores/queue.log
+  (cd "$repo" && nice -n 15 python -m sweep.cli report "${job[0]}" --tracking-uri "sqlite:///$stores/mlflow.db" \
+    --out "$stores/reports/$name" --diverged-at-cap --include-incomplete "${carried[@]}") \
+    > "$stores/reports/$name.log" 2>&1
+  echo "$(date -u +%FT%TZ) part $k done and reported (rc=$?): ${PLAN[$k]}" >> "$stores/queue.log"
   # touch /work/stores/stop-after-part: stop here, between parts, where stopping costs no trial (for a quiet
   # measurement, or a new frozen commit); resume with FIRST = the next part.
-  if [ -e /work/stores/stop-after-part ]; then
-    rm -f /work/stores/stop-after-part
-    echo "$(date -u +%FT%TZ) stopped after part $k (stop-after-part); resume with FIRST=$((k + 1))" >> /work/stores/queue.log
+  if [ -e "$stores/stop-after-part" ]; then
+    rm -f "$stores/stop-after-part"
+    echo "$(date -u +%FT%TZ) stopped after part $k (stop-after-part); resume with FIRST=$((k + 1))" >> "$stores/queue.log"
     exit 0
   fi
 done

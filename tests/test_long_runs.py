@@ -81,6 +81,39 @@ def test_the_plan_runs_each_long_run_whole(plan_trials, sweep_file, only):
     )
 
 
+def test_status_names_the_part_its_commit_and_the_last_progress_line(tmp_path):
+    # A queue log and sweep output as queue.sh writes them, in a store folder of the test's own (STORES).
+    # Values unlike any real log's, so that a script reading another store folder would fail here.
+    part, _, only = _plan()[12]
+    job = " ".join(["sweeps/atari_training_comparison.yaml", *(f"--only {o}" for o in only)])
+    sha = "0123456789abcdef0123456789abcdef01234567"
+    (tmp_path / "queue.log").write_text(
+        "2001-01-01T00:00:00Z stopped after part 11 (stop-after-part); resume with FIRST=12\n"
+        f"2001-01-01T00:01:00Z start {sha} {job} --trials-csv /x/trials.csv\n"
+    )
+    # Progress lines end in carriage returns, as the driver redraws one line.
+    (tmp_path / "sweep.out").write_text("[--] 0/120 done\r[#-] 3/120 done | 2 running\r\n")
+    env = {"PATH": "/usr/bin:/bin", "STORES": str(tmp_path)}
+    out = subprocess.run(
+        ["bash", str(LONG_RUNS), "0", "x", "--status"], capture_output=True, text=True, timeout=60, env=env
+    )
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0] == f"part {part} (parts 0 to {len(_plan()) - 1}): {job}"
+    assert lines[1] == f"started: 2001-01-01T00:01:00Z, on commit {sha}"
+    assert lines[2] == "last event: 2001-01-01T00:00:00Z stopped after part 11 (stop-after-part); resume with FIRST=12"
+    assert lines[3].startswith("sweep run: ") and lines[-1] == "[#-] 3/120 done | 2 running"
+    # A store folder the plan never ran in says so, and fails.
+    empty = subprocess.run(
+        ["bash", str(LONG_RUNS), "0", "x", "--status"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**env, "STORES": str(tmp_path / "none")},
+    )
+    assert empty.returncode == 1 and "the plan has not run on this machine" in empty.stderr
+
+
 def _report_into_docs(*args: str, store: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         ["bash", str(REPORT_INTO_DOCS), *args],
