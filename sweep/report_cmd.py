@@ -200,7 +200,8 @@ def main(args: argparse.Namespace) -> int:
     # Columns with no value at all (the eval metrics of an Atari sweep) stay in summary.csv only.
     shown = [c for c in rep.table.columns if c != "cell" and not c.endswith("_n") and rep.table[c].notna().any()]
     lead = shown[: shown.index("trials")] if "trials" in shown else shown
-    cols = lead + [c for c in shown if c in ("trials", "diverged", "failed") or c.endswith(("_mean", "_ci95"))]
+    counts = ("trials", "diverged", "failed", "running")
+    cols = lead + [c for c in shown if c in counts or c.endswith(("_mean", "_ci95"))]
     with pd.option_context("display.width", 200, "display.max_columns", 50, "display.float_format", "{:.2f}".format):
         print(rep.table[cols].to_string(index=False, formatters=_exact(rep.table, lead)))
         if not rep.comparison.empty:

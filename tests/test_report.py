@@ -650,3 +650,20 @@ def test_printed_comparisons_show_a_step_size_of_0_005_exactly_beside_two_decima
     with pd.option_context("display.float_format", "{:.2f}".format):
         text = _comparison_text(pd.DataFrame([row]))
     assert " 0.005 " in text and " 0.01 " in text and "1234.57" in text
+
+
+def test_a_trial_in_flight_is_running_not_failed(make_sweep_store, tmp_path):
+    # One cell of 3 trials: one finished, one FAILED, one started and not ended (RUNNING, as a partial
+    # report of a sweep under way sees it).  Only the FAILED one is failed.
+    text = SWEEP.replace("hashing: [standard, tug_of_war]", "hashing: standard").replace("m: [100, 1000]", "m: 100")
+    text = text.replace("alpha: [0.1, 0.5]", "alpha: 0.1")
+    uri, tr, spec, exp, parent = make_sweep_store("report-running", text)
+    done, broken, in_flight = spec.trials
+    run_id = tr.start_trial(exp, parent, spec.name, done, 1, "tiles")
+    tr.finish_trial(run_id, spec.name, done, _result(done, np.random.default_rng(1), False), 1, "tiles", every=100)
+    broken_id = tr.start_trial(exp, parent, spec.name, broken, 1, "tiles")
+    tr.fail_trial(broken_id, spec.name, broken, RuntimeError("x"), 1, "tiles")
+    tr.start_trial(exp, parent, spec.name, in_flight, 1, "tiles")
+    make_report(spec.name, uri, tmp_path / "out", figures=False, include_incomplete=True)
+    row = pd.read_csv(tmp_path / "out" / "summary.csv").iloc[0]
+    assert (row["trials"], row["diverged"], row["failed"], row["running"]) == (1, 0, 1, 1)

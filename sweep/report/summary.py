@@ -112,9 +112,13 @@ def summarize(runs: pd.DataFrame) -> pd.DataFrame:
     runs = runs.assign(**{p: runs[p].fillna(defaults.get(p[7:], "None")) for p in params})
     fin = runs[runs["status"] == "FINISHED"]
     key_col, cell_col = f"tags.{TAG_KEY}", f"tags.{TAG_CELL}"
-    # A trial is failed if its key has no FINISHED run; its configuration is its latest run's.
+    # A trial with no FINISHED run is running if its latest run is RUNNING in the store (under way, or left so
+    # by a driver that died: a resume runs it again), and failed otherwise; its configuration is its latest
+    # run's.  A partial report of a sweep under way would otherwise count every trial in flight as failed.
     latest = runs.sort_values("start_time").groupby(key_col, as_index=False).last()
-    failed = latest[~latest[key_col].isin(set(fin[key_col]))]
+    unfinished = latest[~latest[key_col].isin(set(fin[key_col]))]
+    in_flight = unfinished["status"] == "RUNNING"
+    running, failed = unfinished[in_flight], unfinished[~in_flight]
 
     groups = fin.groupby(params, dropna=False, sort=False) if not fin.empty else []
     rows = []
@@ -126,6 +130,7 @@ def summarize(runs: pd.DataFrame) -> pd.DataFrame:
         outcome = g.get("tags.outcome", pd.Series(dtype=object))
         row["diverged"] = int((outcome == "diverged").sum())
         row["failed"] = 0
+        row["running"] = 0
         for metric in METRICS:
             col = f"metrics.{metric}"
             vals = g[col].to_numpy(dtype=np.float64) if col in g else np.zeros(0)
@@ -134,17 +139,20 @@ def summarize(runs: pd.DataFrame) -> pd.DataFrame:
             row[f"{base}_mean"], row[f"{base}_ci95"], row[f"{base}_n"] = mean, half, n
         rows.append(row)
     table = pd.DataFrame(rows)
-    if not failed.empty and cell_col in failed:
-        counts = failed.groupby(cell_col).size()
+    for column, which in (("failed", failed), ("running", running)):
+        if which.empty or cell_col not in which:
+            continue
+        counts = which.groupby(cell_col).size()
         if not table.empty:
-            table["failed"] = table["cell"].map(counts).fillna(0).astype(int)
+            table[column] = table["cell"].map(counts).fillna(0).astype(int)
         missing = [c for c in counts.index if table.empty or c not in set(table["cell"])]
         if missing:
             extra = []
             for cell in missing:
-                first = failed[failed[cell_col] == cell].iloc[0]
+                first = which[which[cell_col] == cell].iloc[0]
                 row = {p[7:]: first.get(p) for p in params}
-                row.update(cell=cell, trials=0, diverged=0, failed=int(counts[cell]))
+                row.update(cell=cell, trials=0, diverged=0, failed=0, running=0)
+                row[column] = int(counts[cell])
                 extra.append(row)
             table = pd.concat([table, pd.DataFrame(extra)], ignore_index=True)
     if table.empty:
@@ -156,7 +164,7 @@ def summarize(runs: pd.DataFrame) -> pd.DataFrame:
     config_cols = [p[7:] for p in params]
     varying = [c for c in config_cols if c not in _LEAD and table[c].nunique(dropna=False) > 1]
     constant = [c for c in config_cols if c not in _LEAD and c not in varying]
-    stats_cols = ["trials", "diverged", "failed"] + [
+    stats_cols = ["trials", "diverged", "failed", "running"] + [
         f"{_column(m)}_{s}" for m in METRICS for s in ("mean", "ci95", "n")
     ]
     order = [c for c in _LEAD if c in table] + varying + [c for c in stats_cols if c in table] + constant + ["cell"]
