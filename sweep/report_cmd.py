@@ -142,7 +142,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     alphas = None
     if args.alpha_from is not None:
-        from sweep.report.atari import alpha_pairing
+        from sweep.report.atari import alpha_from_label, alpha_pairing
 
         try:
             alphas = alpha_pairing(args.alpha_from)
@@ -168,7 +168,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"note: no MLflow database at {db}: reporting the --trials-csv trials only")
         uri = None
     # Beside the default report, not over it: the two analyses share every file name.
-    given = "" if alphas is None else ("-alpha-from-paper" if args.alpha_from == "paper" else "-alpha-from-file")
+    given = "" if alphas is None else "-" + alpha_from_label(args.alpha_from)
     out = args.out or str(Path("reports") / (slug(name) + given))
     try:
         check_out_dir(Path(out))  # a link in the way is refused before any work, and nothing is made yet

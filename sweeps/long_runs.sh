@@ -9,10 +9,10 @@
 #
 # WAIT_PID: a sweep already running on the cores (0 for none); SHA: the frozen code every trial runs on
 # (queue.sh); FIRST: the first part of PLAN to run, counting from 0 (the parts before it are in the committed
-# trials.csv files).  After each part the cumulative report of its sweep file goes to /work/stores/reports/NAME,
-# with the committed docs/figures/NAME/trials.csv carried in (sweep report --trials-csv), so that a store lost
-# with its machine costs at most the part that was running.  Commit that folder as each part finishes;
-# sweeps/report_into_docs.sh NAME copies the report, of a finished part or of one still running, into docs/figures/NAME.
+# trials.csv files).  After each part the cumulative report of its sweep file goes to STORES/reports/NAME
+# (sweeps/report_into_docs.sh with INTO), with the committed docs/figures/NAME/trials.csv carried in, so that a
+# store lost with its machine costs at most the part that was running.  To commit a run's trials, finished or
+# not, sweeps/report_into_docs.sh NAME writes the same report into docs/figures/NAME.
 # Rerunning resumes: exactly once per trial, and a part already in the store or in the committed trials.csv
 # is a no-op.  SHA must know sweep run --trials-csv (50e4691 or later).
 #
@@ -89,10 +89,8 @@ for k in $(seq "$first" $((${#PLAN[@]} - 1))); do
   carried=()
   [ -f "$repo/docs/figures/$name/trials.csv" ] && carried=(--trials-csv "$repo/docs/figures/$name/trials.csv")
   "$here/queue.sh" "$sha" "${job[@]}" "${carried[@]}"
-  # The report runs on the checkout's code: it reads results, which the frozen code made.
-  (cd "$repo" && nice -n 15 python -m sweep.cli report "${job[0]}" --tracking-uri "sqlite:///$stores/mlflow.db" \
-    --out "$stores/reports/$name" --diverged-at-cap --include-incomplete "${carried[@]}") \
-    > "$stores/reports/$name.log" 2>&1
+  # The report runs on the checkout's code (it reads results, which the frozen code made), into STORES/reports/NAME.
+  STORE="$stores/mlflow.db" INTO="$stores/reports" "$here/report_into_docs.sh" "$name" > "$stores/reports/$name.log" 2>&1
   echo "$(date -u +%FT%TZ) part $k done and reported (rc=$?): ${PLAN[$k]}" >> "$stores/queue.log"
   # touch /work/stores/stop-after-part: stop here, between parts, where stopping costs no trial (for a quiet
   # measurement, or a new frozen commit); resume with FIRST = the next part.

@@ -9,14 +9,17 @@ touches no store) and select each part's trials from its sweep file with the CLI
 from __future__ import annotations
 
 import functools
+import os
 import shlex
 import subprocess
 from collections import Counter
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from sweep.spec import SweepSpec, load_spec, select_trials
+from tests.planted import figure2_result
 
 REPO = Path(__file__).resolve().parent.parent
 LONG_RUNS = REPO / "sweeps" / "long_runs.sh"
@@ -140,3 +143,28 @@ def test_report_into_docs_refuses_an_unknown_sweep_a_missing_store_and_a_bad_alp
         assert bad.returncode == 2, (args, bad.stderr)
         assert "--alpha-from" in bad.stderr
     assert sorted(p.name for p in (REPO / "docs" / "figures").iterdir()) == before
+
+
+def test_report_into_docs_writes_a_partial_report_into_a_folder_given_by_into(make_sweep_store, tmp_path):
+    # How long_runs.sh reports each part (INTO, outside the checkout): the report of the trials in the store,
+    # finished or not, and nothing written into the checkout.  The sweep file is a real one of sweeps/.
+    sweep_file = REPO / "sweeps" / "quickstart.yaml"
+    uri, tr, spec, exp, parent = make_sweep_store("into-store", sweep_file.read_text())
+    done = [t for t in spec.trials if t.index < 2]  # 2 of each cell's 3 trials
+    for t in done:
+        run_id = tr.start_trial(exp, parent, spec.name, t, 1, spec.feature_kind)
+        tr.finish_trial(run_id, spec.name, t, figure2_result(t.config, 100.0 + 10 * t.index), 1, spec.feature_kind)
+    assert not (REPO / "docs" / "figures" / spec.name).exists()  # nothing committed to carry in
+    before = subprocess.run(["git", "-C", str(REPO), "status", "--short"], capture_output=True, text=True).stdout
+    env = {**os.environ, "STORE": uri.removeprefix("sqlite:///"), "INTO": str(tmp_path / "reports")}
+    out = subprocess.run(
+        ["bash", str(REPORT_INTO_DOCS), spec.name], capture_output=True, text=True, timeout=240, env=env
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    summary = pd.read_csv(tmp_path / "reports" / spec.name / "summary.csv")
+    assert len(summary) == 12 and set(summary["trials"]) == {2}  # every cell, with the 2 trials run
+    trials = pd.read_csv(tmp_path / "reports" / spec.name / "trials.csv")
+    assert sorted(trials["key"]) == sorted(t.key for t in done)
+    # Outside the checkout there is nothing to commit, and the checkout is as it was.
+    after = subprocess.run(["git", "-C", str(REPO), "status", "--short"], capture_output=True, text=True).stdout
+    assert after == before

@@ -30,6 +30,7 @@ __all__ = [
     "normalized_scores",
     "atari_alpha_selection",
     "alpha_pairing",
+    "alpha_from_label",
     "score_distribution",
     "welch_counts",
     "plot_score_distribution",
@@ -114,6 +115,13 @@ def normalized_scores(trials: pd.DataFrame) -> pd.DataFrame:
             z[pos[ok]] = (s[ok] - lo) / (hi - lo)
     out["z"] = z
     return out.sort_values(["game", "hashing", "m", "alpha"]).reset_index(drop=True)
+
+
+def alpha_from_label(source: str | Path) -> str:
+    """The name of an ``--alpha-from`` analysis: ``alpha-from-paper``, or ``alpha-from-file`` for an
+    alpha_selection.csv.  Its report folder's suffix and its MLflow artifact folder; the one place it is spelt
+    (``sweeps/report_into_docs.sh`` asks for it too)."""
+    return "alpha-from-paper" if str(source) == "paper" else "alpha-from-file"
 
 
 def alpha_pairing(source: str | Path) -> dict[tuple[str, int], float]:

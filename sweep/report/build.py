@@ -13,6 +13,7 @@ import pandas as pd
 
 from envs.ale_protocols import is_atari
 from sweep.report.atari import (
+    alpha_from_label,
     atari_alpha_selection,
     game_name,
     normalized_scores,
@@ -174,7 +175,7 @@ def make_report(
         kept = Path(kept_dir) if kept_dir is not None else out
         _atari_learning(rep, runs, atari, out, kept, tracking, random_episodes, carried_curves)
     if rep.parent_run_id is not None:
-        where = "report" if alphas is None else f"report/alpha-from-{'paper' if alphas_source == 'paper' else 'file'}"
+        where = "report" if alphas is None else f"report/{alpha_from_label(alphas_source)}"
         for f in files:
             tracking.log_artifact(rep.parent_run_id, str(f), where)
     return rep
