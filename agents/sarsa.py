@@ -279,8 +279,22 @@ def _q_sum(base, trace, trace_g, g, idx, sgn, off, n):
 
 
 @nb.njit(cache=True, inline="always")
+def _q_base_sum(base, idx, sgn, off, n):
+    """``_q_sum`` when theta = base: the same sum in the same order, reading one array instead of three."""
+    q = 0.0
+    for j in range(off, off + n):
+        q += sgn[j] * base[idx[j]]
+    return q
+
+
+@nb.njit(cache=True, inline="always")
 def q_value(agent, idx, sgn, off, n):
     """Q(s, a) = theta . phi~(s, a), summed in order over the n entries of (idx, sgn) from ``off``."""
+    if agent.settings.decay == 0.0:
+        # SARSA(0) keeps no trace (``update``): both trace arrays stay 0 and so does g, and theta_i = base_i + 0 * 0 - 0
+        # is base_i bit for bit (a -0.0 weight may become +0.0, which adds nothing to a sum that starts at +0.0).
+        # On Atari those two arrays are each as large as base (2.9 MB at m = 20,000), read cold at every step.
+        return _q_base_sum(agent.base, idx, sgn, off, n)
     return _q_sum(agent.base, agent.trace, agent.trace_g, agent.status[0].g, idx, sgn, off, n)
 
 

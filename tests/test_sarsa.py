@@ -333,3 +333,32 @@ def test_a_divergence_limit_that_is_not_a_positive_finite_number_is_refused(limi
         ).settings.divergence_limit
         == 1e9
     )
+
+
+@pytest.mark.parametrize("method", ["standard", "tug_of_war"])
+def test_sarsa0_q_reads_the_base_weights_alone_bit_for_bit(method):
+    """Under SARSA(0) ``q_value`` sums base alone: the sum of theta = base + trace * g - trace_g, bit for bit.
+
+    The agent learns first, so the weights are not zero; two of them are set to -0.0, which theta's form turns
+    into +0.0, and a NaN, which both forms keep.
+    """
+    from agents.sarsa import _q_sum, q_value
+
+    n_actions, k = 3, 4
+    agent = SarsaAgent(n_actions, Hasher(method, 7, seed=3), k, seed=4, alpha=0.3, gamma=0.9, lambda_=0.0, epsilon=0.2)
+    _play(agent, _random_episodes(2, 300, k, seed=6))
+    s = agent.state
+    assert s.settings.decay == 0.0 and not s.trace.any() and not s.trace_g.any() and s.status[0]["g"] == 0.0
+    assert np.count_nonzero(s.base) > 10  # it learned
+    rng = np.random.default_rng(1)
+    n = 12
+    idx = rng.integers(0, s.base.shape[0], n)
+    sgn = rng.choice([-1.0, 1.0], n)
+    s.base[idx[:2]] = -0.0
+    for base in (s.base.copy(), np.where(np.arange(s.base.shape[0]) == idx[5], np.nan, s.base)):
+        s.base[:] = base
+        for off in (0, 4):
+            fast = q_value(s, idx, sgn, off, n - off)
+            full = _q_sum(s.base, s.trace, s.trace_g, s.status[0]["g"], idx, sgn, off, n - off)
+            assert np.array_equal(np.float64(fast), np.float64(full), equal_nan=True)
+            assert np.signbit(fast) == np.signbit(full)
