@@ -3,12 +3,14 @@
     python -m benchmarks.classic_control [--seconds S] [--rounds R]
 
 Setting: m = 1,000, lambda = 0.9, alpha = 0.1, for standard and tug-of-war hashing; Mountain Car
-with 10 tilings of 9 x 9 from the fixed start, Acrobot with 48 tilings of 6^4.  Each measurement is
+with 10 tilings of 9 x 9 from the fixed start, Acrobot (gymnasium's, and the book's, ``AcrobotBook-v0``)
+with 48 tilings of 6^4.  Each measurement is
 repeated ``--rounds`` times, interleaved, and the median is reported.  Time is the process's CPU
 time, so that other work on a shared machine skews the ratios less (every path is single-threaded).
 
 1. **Paths**: ``run_trial`` on the compiled path (exact accumulating traces, the default; exact replacing
-   traces, Figure 2's runs (a) and (b); and the opt-in 0.01 cut-off), on the generic gymnasium path, and,
+   traces; replacing traces in one shared table of m weights, the setting of Figure 2's runs (a) and (b);
+   and the opt-in 0.01 cut-off), on the generic gymnasium path, and,
    on Mountain Car only, the minimal independent kernel (``benchmarks.minimal_kernel``, the ceiling) and
    the pure-Python baseline.
 2. **Breakdown** (compiled, Mountain Car and Acrobot, tug-of-war): the per-step cost of one kernel
@@ -37,7 +39,7 @@ from agents.sarsa import SarsaAgent, choose, hash_features, learn
 from benchmarks.minimal_kernel import minimal_sarsa
 from benchmarks.pure_python import PurePythonSarsa
 from envs import dynamics
-from envs.dynamics import ACROBOT, MOUNTAIN_CAR
+from envs.dynamics import ACROBOT, ACROBOT_BOOK, MOUNTAIN_CAR
 from features.tiles import tile_ids
 from trials.config import TrialConfig
 from trials.loops import Scratch, run_episodes
@@ -45,7 +47,7 @@ from trials.plan import plan_trial
 from trials.trial import make_hasher, make_tile_coder, run_trial
 
 METHODS = ("standard", "tug_of_war")
-ENVS = {"MountainCar-v0": MOUNTAIN_CAR, "Acrobot-v1": ACROBOT}
+ENVS = {"MountainCar-v0": MOUNTAIN_CAR, "Acrobot-v1": ACROBOT, "AcrobotBook-v0": ACROBOT_BOOK}
 STAGES = ("dynamics", "+ tile coding", "+ hash look-up", "+ Q and action", "+ update")
 
 
@@ -119,19 +121,15 @@ def _stage_loop(level, env, n_steps, agent, tables, tiles, rng, scratch):
     for i in range(n_steps):
         if env == MOUNTAIN_CAR:
             a = 2 if state[1] >= 0.0 else 0
-            done = dynamics.mountain_car_step(state, a)
         else:
             a = 2 * ((i // 8) % 2)
-            done = dynamics.acrobot_step(state, a, False)
+        done, _ = dynamics.step(env, False, state, a)
         t += 1
         if done or t >= 5000:
             state[:] = start
             t = 0
         if level >= 2:
-            if env == MOUNTAIN_CAR:
-                dynamics.mountain_car_observe(state, obs)
-            else:
-                dynamics.acrobot_observe(state, obs)
+            dynamics.observe(env, state, obs, False)
             tile_ids(obs, tiles, ids)
             check += ids[0]
         if level >= 3:
@@ -200,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
             run_trial(_config(env_id, method, episodes=2))
             run_trial(_config(env_id, method, episodes=2, trace_threshold=0.01))
             run_trial(_config(env_id, method, episodes=2, traces="replacing"))
+            run_trial(_config(env_id, method, episodes=2, traces="replacing", layout="shared"))
             _minimal_rate(method, 0.0)
             for level in range(1, 6):
                 agent, coder, start = _agent(env_id, method)
@@ -208,6 +207,9 @@ def main(argv: list[str] | None = None) -> int:
         "compiled": lambda env_id, m: _trial_rate(env_id, m, args.seconds),
         "compiled, 0.01 cut-off": lambda env_id, m: _trial_rate(env_id, m, args.seconds, trace_threshold=0.01),
         "compiled, replacing": lambda env_id, m: _trial_rate(env_id, m, args.seconds, traces="replacing"),
+        "compiled, replacing, shared": lambda env_id, m: _trial_rate(
+            env_id, m, args.seconds, traces="replacing", layout="shared"
+        ),
         "generic": lambda env_id, m: _trial_rate(env_id, m, args.seconds / 2, path="generic"),
     }
     rates: dict[tuple[str, str, str], list[float]] = {}
@@ -228,11 +230,11 @@ def main(argv: list[str] | None = None) -> int:
     med = {key: statistics.median(v) for key, v in rates.items()}
     print("\nsteps per CPU second (median of rounds)")
     names = [*paths, "minimal kernel", "pure python"]
-    print(f"{'env':<16}{'hashing':<12}" + "".join(f"{n:>24}" for n in names))
+    print(f"{'env':<16}{'hashing':<12}" + "".join(f"{n:>29}" for n in names))
     for env_id in ENVS:
         for method in METHODS:
             cells = [med.get((env_id, method, n)) for n in names]
-            print(f"{env_id:<16}{method:<12}" + "".join(f"{c:>24,.0f}" if c else f"{'-':>24}" for c in cells))
+            print(f"{env_id:<16}{method:<12}" + "".join(f"{c:>29,.0f}" if c else f"{'-':>29}" for c in cells))
     print("\nper-step cost, compiled, tug-of-war (ns per step, median; each row adds one component)")
     breakdown = {}
     for env_id in ENVS:
