@@ -4,6 +4,7 @@
 #   setsid nohup sweeps/long_runs.sh WAIT_PID SHA FIRST > /work/stores/long_runs.nohup 2>&1 < /dev/null &
 #   sweeps/long_runs.sh 0 x --list      # the plan, a numbered line per part
 #   sweeps/long_runs.sh 0 x --status    # the part that runs (or ran last) on this machine, and its progress
+#   python -m benchmarks.plan_remaining --from K   # trials left per part, and hours at the committed trials' times
 #
 # Everything it keeps (store, queue log, sweep output, reports, frozen code) is under STORES, /work/stores unless set.
 #

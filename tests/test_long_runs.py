@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import functools
 import os
-import shlex
 import subprocess
 from collections import Counter
 from pathlib import Path
@@ -18,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from benchmarks.plan_remaining import plan_parts
 from sweep.spec import SweepSpec, load_spec, select_trials
 from tests.planted import figure2_result
 
@@ -28,15 +28,7 @@ REPORT_INTO_DOCS = REPO / "sweeps" / "report_into_docs.sh"
 
 def _plan() -> list[tuple[int, str, list[str]]]:
     """(part number, sweep file, its --only items) for each line of ``long_runs.sh --list``."""
-    command = ["bash", str(LONG_RUNS), "0", "x", "--list"]
-    out = subprocess.run(command, capture_output=True, text=True, check=True, timeout=60)
-    parts = []
-    for line in out.stdout.splitlines():
-        number, *words = shlex.split(line)
-        sweep_file, rest = words[0], words[1:]
-        assert all(w == "--only" for w in rest[0::2]), f"part {number}: only --only selections are expected: {line}"
-        parts.append((int(number), sweep_file, rest[1::2]))
-    return parts
+    return [(n, f, list(only)) for n, f, only in plan_parts()]
 
 
 @pytest.fixture(scope="module")
