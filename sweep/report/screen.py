@@ -25,7 +25,7 @@ import pandas as pd
 from sweep.report.classic import FIGURE2_ENVS
 from sweep.report.style import METHOD_COLOURS
 
-__all__ = ["READINGS", "VERDICT_COLOURS", "screen_table", "screen_cells", "plot_screen", "main"]
+__all__ = ["READINGS", "VERDICT_COLOURS", "verdict_legend", "screen_table", "screen_cells", "plot_screen", "main"]
 
 READINGS = {
     "paper": "comparison.csv",
@@ -41,6 +41,14 @@ VERDICT_COLOURS = {
     "not tested": "#ffffff",
 }
 """Each verdict's cell colour in the figure: a method's own colour where it is significantly better."""
+
+
+def verdict_legend() -> list:
+    """The verdict map's legend: a patch per verdict, in ``VERDICT_COLOURS``' order."""
+    from matplotlib.patches import Patch
+
+    return [Patch(facecolor=c, edgecolor="#888888", label=v) for v, c in VERDICT_COLOURS.items()]
+
 
 _READING_TITLES = {
     "paper": "paper's rule",
@@ -102,7 +110,7 @@ def plot_screen(table: pd.DataFrame, path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Patch, Rectangle
+    from matplotlib.patches import Rectangle
 
     cells = screen_cells(table)
     seen = list(dict.fromkeys(cells["env_id"]))
@@ -137,8 +145,7 @@ def plot_screen(table: pd.DataFrame, path: Path) -> Path:
             ax.tick_params(length=0)
             ax.set_xlabel("m", fontsize=8)
             ax.set_title(f"{env_id}: {_READING_TITLES.get(reading, reading)}", fontsize=8)
-    legend = [Patch(facecolor=c, edgecolor="#888888", label=v) for v, c in VERDICT_COLOURS.items()]
-    fig.legend(handles=legend, loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8, frameon=False)
+    fig.legend(handles=verdict_legend(), loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8, frameon=False)
     fig.suptitle("Tug-of-war against standard hashing, Welch's test at 95% per m (cell text: p)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120, bbox_inches="tight")
