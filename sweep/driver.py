@@ -72,7 +72,10 @@ from sweep.probes import (
     wait_for_tracking_server,
 )
 from sweep.processes import (
+    DRAIN_SIGNAL,
     HELD_SIGNALS,
+    drain_handler_installed,
+    drain_requests,
     gone_here,
     hold_stop_requests,
     is_interrupt,
@@ -141,7 +144,8 @@ class _Slot:
 @dataclass
 class SweepStats:
     """What one invocation of a sweep did.  ``exit_code``: 0 all trials FINISHED, 1 some failed or
-    the results are not in the store (``store_error``), 130 interrupted."""
+    the results are not in the store (``store_error``), 3 drained (``DRAIN_SIGNAL``: the running trials
+    finished, the rest were not started), 130 interrupted."""
 
     name: str
     total: int
@@ -157,6 +161,7 @@ class SweepStats:
     trial_seconds: float = 0.0
     wall_seconds: float = 0.0
     interrupted: bool = False
+    drained: int = 0  # trials a drain left unstarted
     store_error: str | None = None
     records: dict[str, TrialRecord] = field(default_factory=dict)
     failures: dict[str, str] = field(default_factory=dict)
@@ -175,7 +180,9 @@ class SweepStats:
     def exit_code(self) -> int:
         if self.interrupted:
             return 130
-        return 0 if self.finished == self.total and self.store_error is None else 1
+        if self.finished == self.total and self.store_error is None:
+            return 0
+        return 3 if self.drained and self.failed == 0 and self.store_error is None else 1
 
 
 class Driver:
@@ -247,6 +254,8 @@ class Driver:
         self._shielded: dict[int, Any] | None = None
         self._holding = False  # stop requests held by sweep.processes.hold_stop_requests, not by a swap
         self._claim_token = uuid.uuid4().hex
+        self._drain_mark = drain_requests()  # a drain request older than this driver is not for it
+        self._draining = False
 
     # -- the whole sweep --------------------------------------------------------------------
 
@@ -308,6 +317,11 @@ class Driver:
             + (f" ({stale} stale runs marked FAILED)" if stale else "")
             + (f" ({lost} FINISHED runs whose artifacts are gone marked FAILED, to run again)" if lost else "")
         )
+        if todo and drain_handler_installed():
+            self._print(
+                f"to stop between trials: kill -USR1 {os.getpid()} (the running trials finish, no new one starts); "
+                "Ctrl-C stops at once"
+            )
         return todo
 
     def _take_stock(self, runs: list[Any]) -> list[Trial]:
@@ -393,6 +407,8 @@ class Driver:
         try:
             self._connect()
             self._schedule()
+            if self._draining:
+                self.stats.drained = len({t.key for t, _, _ in self._queue})
             # Every trial is done: a stop request during Ray's shutdown (seconds) left the parent RUNNING,
             # with no summary, on a sweep whose trials had all FINISHED.  Inside the try: one that comes
             # before the hold is an interrupt, and _finish sees that nothing was left to run.
@@ -418,7 +434,7 @@ class Driver:
                 self._print("note: already connected to Ray; --address ignored")
         else:
             self._owns_ray = True  # set first: a Ray half-started by an interrupted init is shut down too
-            handlers = {sig: signal.getsignal(sig) for sig in HELD_SIGNALS}
+            handlers = {sig: signal.getsignal(sig) for sig in (*HELD_SIGNALS, DRAIN_SIGNAL)}
             try:
                 if self._ray_address:
                     ray.init(address=self._ray_address)
@@ -459,7 +475,7 @@ class Driver:
         cpus = int(ray.cluster_resources().get("CPU", 0))
         want = self.max_concurrent if self.max_concurrent is not None else max(cpus, 1)
         busy = sum(1 for s in self.slots if s.unit_ref is not None)
-        return max(0, min(want, len(self._queue) + busy))
+        return max(0, min(want, (0 if self._draining else len(self._queue)) + busy))
 
     def _schedule(self) -> None:
         self._t0 = time.perf_counter()
@@ -470,8 +486,10 @@ class Driver:
         self._draw(final=True)
 
     def _loop(self) -> None:
-        while self._queue or any(s.unit_ref is not None for s in self.slots):
+        while (self._queue and not self._draining) or any(s.unit_ref is not None for s in self.slots):
             self._heartbeat()  # first: a driver that wakes from a pause checks its claim before it dispatches
+            if not self._draining and drain_requests() > self._drain_mark:
+                self._start_drain()
             self._grow()
             self._dispatch()
             self._poll_status()
@@ -517,7 +535,19 @@ class Driver:
         # Leave at least two units per actor, so that the sweep's tail stays balanced.
         return max(1, min(n, len(self._queue) // max(2 * ready_slots, 1)))
 
+    def _start_drain(self) -> None:
+        """``DRAIN_SIGNAL``: no trial starts from now on; the loop ends when the running ones have returned.  A
+        trial whose worker is lost meanwhile is not retried: it stays for the resume, as the unstarted do."""
+        self._draining = True
+        busy = sum(len(s.unit) for s in self.slots if s.unit_ref is not None)
+        self._print(
+            f"draining: {busy} running trial(s) will finish, {len(self._queue)} will not start; "
+            "Ctrl-C stops the running ones too"
+        )
+
     def _dispatch(self) -> None:
+        if self._draining:
+            return
         idle = [s for s in self.slots if s.info is not None and s.unit_ref is None]
         for s in idle:
             if not self._queue:
@@ -753,7 +783,7 @@ class Driver:
             self._print("note: every trial had FINISHED before the stop request; the sweep is complete")
             st.interrupted, status = False, "FINISHED"
         if not st.interrupted and (st.finished < st.total or st.store_error):
-            status = "FAILED"
+            status = "KILLED" if st.exit_code == 3 else "FAILED"  # drained: resumable, as an interrupted sweep is
         st.wall_seconds = time.perf_counter() - t_start
         try:
             tr.end_parent(self._parent_id, status, self._parent_metrics())
@@ -886,6 +916,8 @@ class Driver:
             f"browse:  {browse_hint(self.uri, st.experiment_id)}",
             f"report:  sweep report {src} --tracking-uri {shlex.quote(self.uri)}",
         ]
+        if st.exit_code == 3:
+            hints.append(f"drained: the running trials finished; {st.drained} trial(s) were not started")
         if st.interrupted or st.exit_code != 0:
             hints.append(f"resume:  {self.resume_command()}")
         if self.only and len(self.trials) < len(spec.trials):

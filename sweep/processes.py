@@ -20,6 +20,10 @@ __all__ = [
     "HELD_SIGNALS",
     "hold_stop_requests",
     "install_sigterm_handler",
+    "DRAIN_SIGNAL",
+    "install_drain_handler",
+    "drain_requests",
+    "drain_handler_installed",
     "stop_signal",
     "is_interrupt",
     "process_identity",
@@ -37,6 +41,33 @@ HELD_SIGNALS = (signal.SIGINT, *STOP_SIGNALS)
 """Every stop request: what a clean-up holds back (``hold_stop_requests``)."""
 
 _hold: Callable[[], None] | None = None
+
+DRAIN_SIGNAL = signal.SIGUSR1
+"""Drain the sweep: start no new trial, let the running ones finish, then stop (``sweep run``'s exit code 3,
+resumable).  Sent to the driver's process alone (``kill -USR1 PID``): to a process group it would end every
+Ray process in it, whose default action on SIGUSR1 is to exit."""
+
+_drains = 0
+
+
+def install_drain_handler() -> None:
+    """Count each ``DRAIN_SIGNAL`` (``drain_requests``); a driver drains once the count passes the one it started at."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(DRAIN_SIGNAL, _drain_signal)
+
+
+def _drain_signal(signum: int, frame: Any) -> None:
+    global _drains
+    _drains += 1
+
+
+def drain_handler_installed() -> bool:
+    return signal.getsignal(DRAIN_SIGNAL) is _drain_signal
+
+
+def drain_requests() -> int:
+    """How many drain requests this process has had (a count, so that a driver started later ignores older ones)."""
+    return _drains
 
 
 def install_sigterm_handler() -> None:

@@ -3,7 +3,8 @@
 Exit codes: 0 every trial has a FINISHED run; 1 some trial failed (its FAILED run holds the
 traceback), the store or cluster cannot be reached, or the results are not in the store at the end;
 2 the file is invalid, conflicts with what the store holds, or another driver is running the sweep
-(nothing was started); 130 interrupted by Ctrl-C or SIGTERM (rerun the same command to resume).
+(nothing was started); 3 drained by SIGUSR1 to the driver: the trials running then finished, the rest did not
+start (rerun the same command to resume); 130 interrupted by Ctrl-C or SIGTERM (rerun the same command to resume).
 """
 
 from __future__ import annotations
@@ -185,11 +186,12 @@ def main(args: argparse.Namespace) -> int:
     from sweep.claims import ConflictError
     from sweep.driver import Driver
     from sweep.probes import TrackingUnreachable
-    from sweep.processes import install_sigterm_handler
+    from sweep.processes import install_drain_handler, install_sigterm_handler
     from sweep.tracking import TrackingError
 
     uri = tracking_uri_or_fail(args.tracking_uri)
     install_sigterm_handler()  # the driver puts it back after ray.init, which replaces it
+    install_drain_handler()
     try:
         wait = {} if args.tracking_wait is None else {"tracking_wait": args.tracking_wait}
         driver = Driver(

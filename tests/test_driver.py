@@ -1062,6 +1062,47 @@ def test_a_closed_terminal_stops_the_sweep_as_sigterm_does(ray_local, tracking_u
     _wait_for_cpus(2)
 
 
+def test_sigusr1_drains_the_running_trial_finishes_no_trial_starts_and_the_rerun_resumes(
+    ray_local, tracking_uri, write_sweep, tmp_path
+):
+    """``kill -USR1`` to the driver: the trial running then finishes, no other starts, the driver exits 3 with the
+    parent KILLED (resumable) and no run cut short; the rerun runs the rest, each trial once."""
+    import ray
+
+    text = LONG.format(name="drain").replace("episodes: 1500", "episodes: 600").replace("trials: 1", "trials: 3")
+    path = write_sweep(text)
+    cmd = _sweep_cmd(path, tracking_uri, "--address", ray.get_runtime_context().gcs_address, "--max-concurrent", "1")
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    seen: list[str] = []
+    reader = threading.Thread(target=lambda: seen.extend(proc.stdout), daemon=True)  # a full pipe would block it
+    reader.start()
+    try:
+        deadline = time.monotonic() + 180
+        while not any(f"kill -USR1 {proc.pid}" in line for line in seen) or not _finished_per_key(
+            tracking_uri, "drain"
+        ):
+            assert proc.poll() is None and time.monotonic() < deadline, "".join(seen)
+            time.sleep(0.2)
+        os.kill(proc.pid, signal.SIGUSR1)
+        rc = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        reader.join(timeout=10)
+    out = "".join(seen)
+    assert rc == 3, out
+    assert "draining: 1 running trial(s) will finish" in out and "drained: the running trials finished;" in out
+    statuses = Counter(r.info.status for r in _trial_runs(tracking_uri, "drain"))
+    assert set(statuses) == {"FINISHED"}, statuses  # nothing KILLED or left RUNNING: no trial was cut short
+    assert 1 <= statuses["FINISHED"] < 12
+    assert f"{12 - statuses['FINISHED']} trial(s) were not started" in out
+    assert _parent_status(tracking_uri, "drain") == "KILLED"
+    spec = parse_spec(text)
+    stats = _run(spec, tracking_uri)
+    assert stats.exit_code == 0 and stats.already_done == statuses["FINISHED"]
+    _assert_exactly_once(tracking_uri, spec)
+
+
 @pytest.fixture
 def small_disk(tmp_path: Path, _mlflow_template: Path) -> Iterator[Path]:
     """A 32 MB tmpfs (mounted for the test; root only) holding a fresh store: a disk that can fill up."""
