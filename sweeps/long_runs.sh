@@ -4,6 +4,7 @@
 #   setsid nohup sweeps/long_runs.sh WAIT_PID SHA FIRST > /work/stores/long_runs.nohup 2>&1 < /dev/null &
 #   sweeps/long_runs.sh 0 x --list      # the plan, a numbered line per part
 #   sweeps/long_runs.sh 0 x --status    # the part that runs (or ran last) on this machine, and its progress
+#   sweeps/long_runs.sh 0 x --drain     # let the running trials finish, start no more, and stop the plan there
 #   python -m benchmarks.plan_remaining --from K   # trials left per part, and hours at the committed trials' times
 #
 # Everything it keeps (store, queue log, sweep output, reports, frozen code) is under STORES, /work/stores unless set.
@@ -69,11 +70,30 @@ if [ "${first}" = "--status" ]; then
   if [ -n "$part" ]; then echo "part $part (parts 0 to $((${#PLAN[@]} - 1))): $job"
   else echo "the last start is not a part of this plan (run by hand?): $job"; fi
   echo "started: ${last%% *}, on commit $(awk '{print $3}' <<< "$last")"
-  grep -E ' (end|done|stopped)' "$log" | tail -1 | sed 's/^/last event: /'
+  grep -E ' (end|done|stopped|drained)' "$log" | tail -1 | sed 's/^/last event: /'
   if pgrep -f "sweep.cli run" > /dev/null; then state="running"; else state="not running"; fi
   echo "sweep run: $state; its last progress line:"
   tail -c 4000 "$stores/sweep.out" 2> /dev/null | tr '\r' '\n' | grep -v '^$' | tail -1
   exit 0
+fi
+# --drain: SIGUSR1 to the running sweep driver (sweep run's drain): its running trials finish, no trial starts, it
+# exits 3, and queue.sh and this plan stop there; the queue log names the part to resume from.  A driver of code
+# older than the drain leaves SIGUSR1 at its default, which would kill it: that is checked first and refused.
+if [ "${first}" = "--drain" ]; then
+  pid=$(cat "$stores/sweep.pid" 2> /dev/null || true)
+  if [ -z "$pid" ] || [ ! -r "/proc/$pid/cmdline" ] || ! tr '\0' ' ' < "/proc/$pid/cmdline" | grep -q "sweep.cli run"; then
+    echo "long_runs.sh: no sweep run is running from this plan (no live pid in $stores/sweep.pid)" >&2
+    exit 1
+  fi
+  caught=$(awk '/^SigCgt:/ {print $2}' "/proc/$pid/status")
+  if (( (16#$caught >> 9) & 1 )); then
+    kill -USR1 "$pid"
+    echo "drain sent to the sweep driver (pid $pid): its running trials finish, then the plan stops; see --status"
+    exit 0
+  fi
+  echo "long_runs.sh: the running driver (pid $pid) is of code older than the drain: SIGUSR1 would kill it." >&2
+  echo "  Use touch $stores/stop-after-part, or stop it (its unfinished trials rerun)." >&2
+  exit 1
 fi
 # A new machine may have none of the dependencies: every part would then fail at once, one after another.
 if ! python -c "import ale_py, gymnasium, mlflow, numba, pandas, ray" 2> /dev/null; then
@@ -90,6 +110,10 @@ for k in $(seq "$first" $((${#PLAN[@]} - 1))); do
   carried=()
   [ -f "$repo/docs/figures/$name/trials.csv" ] && carried=(--trials-csv "$repo/docs/figures/$name/trials.csv")
   "$here/queue.sh" "$sha" "${job[@]}" "${carried[@]}"
+  if [ $? -eq 3 ]; then
+    echo "$(date -u +%FT%TZ) drained during part $k; resume with FIRST=$k" >> "$stores/queue.log"
+    exit 0
+  fi
   # The report runs on the checkout's code (it reads results, which the frozen code made), into STORES/reports/NAME.
   STORE="$stores/mlflow.db" INTO="$stores/reports" "$here/report_into_docs.sh" "$name" > "$stores/reports/$name.log" 2>&1
   echo "$(date -u +%FT%TZ) part $k done and reported (rc=$?): ${PLAN[$k]}" >> "$stores/queue.log"

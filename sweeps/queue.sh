@@ -25,11 +25,16 @@ run_job() {
   echo "$(date -u +%FT%TZ) start $sha ${job[*]}" >> "$log"
   # A loaded machine can starve Ray's start-up (raylet registration timeout): resume is exactly-once, so retry.
   for attempt in 1 2 3 4 5 6; do
-    nice -n 15 python -m sweep.cli run "${job[@]}" --tracking-uri "sqlite:///$stores/mlflow.db" >> "$stores/sweep.out" 2>&1
+    # In the background and waited for, so that its pid is known: long_runs.sh --drain signals it (nice execs python).
+    nice -n 15 python -m sweep.cli run "${job[@]}" --tracking-uri "sqlite:///$stores/mlflow.db" >> "$stores/sweep.out" 2>&1 &
+    echo $! > "$stores/sweep.pid"
+    wait $!
     rc=$?
+    rm -f "$stores/sweep.pid"
     echo "$(date -u +%FT%TZ) end rc=$rc attempt=$attempt ${job[*]}" >> "$log"
     [ $rc -eq 0 ] && break
     [ $rc -eq 2 ] && break  # refused input: retrying cannot help
+    [ $rc -eq 3 ] && exit 3  # drained (SIGUSR1): the queue stops here, and so does long_runs.sh
     sleep 30
   done
   job=()

@@ -160,3 +160,54 @@ def test_report_into_docs_writes_a_partial_report_into_a_folder_given_by_into(ma
     # Outside the checkout there is nothing to commit, and the checkout is as it was.
     after = subprocess.run(["git", "-C", str(REPO), "status", "--short"], capture_output=True, text=True).stdout
     assert after == before
+
+
+def _long_runs(*args: str, stores: Path) -> subprocess.CompletedProcess[str]:
+    env = {"PATH": "/usr/bin:/bin", "STORES": str(stores)}
+    return subprocess.run(["bash", str(LONG_RUNS), *args], capture_output=True, text=True, timeout=60, env=env)
+
+
+# A stand-in for the plan's sweep driver: its command line names "sweep.cli run", as the real one's does.  With
+# ``catch`` it handles SIGUSR1 as a driver that knows the drain does (writes a file, exits); without, it leaves
+# SIGUSR1 at its default, as a driver of older code does.
+_DRIVER = """
+import pathlib, signal, sys, time
+if sys.argv[1] == "catch":
+    signal.signal(signal.SIGUSR1, lambda *_: (pathlib.Path(sys.argv[2]).write_text("drained"), sys.exit(0)))
+pathlib.Path(sys.argv[2] + ".ready").write_text("")
+time.sleep(60)
+"""
+
+
+@pytest.mark.parametrize("catch", [True, False])
+def test_drain_signals_a_driver_that_handles_it_and_refuses_one_it_would_kill(tmp_path, catch):
+    import sys
+    import time
+
+    done = tmp_path / "drained.txt"
+    mode = "catch" if catch else "default"
+    child = subprocess.Popen([sys.executable, "-c", _DRIVER, mode, str(done), "sweep.cli", "run"])
+    try:
+        deadline = time.monotonic() + 30
+        while not (tmp_path / "drained.txt.ready").exists():  # its handler is in place once it has written this
+            assert child.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        (tmp_path / "sweep.pid").write_text(f"{child.pid}\n")
+        out = _long_runs("0", "x", "--drain", stores=tmp_path)
+        if catch:
+            assert out.returncode == 0, out.stderr
+            assert f"drain sent to the sweep driver (pid {child.pid})" in out.stdout
+            assert child.wait(timeout=30) == 0 and done.read_text() == "drained"
+        else:
+            assert out.returncode == 1 and "older than the drain" in out.stderr
+            assert child.poll() is None  # not signalled: SIGUSR1 would have ended it
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    # No pid file, or one naming a process that is not a sweep driver (this test's own), is refused.
+    (tmp_path / "sweep.pid").unlink()
+    assert _long_runs("0", "x", "--drain", stores=tmp_path).returncode == 1
+    (tmp_path / "sweep.pid").write_text(f"{os.getpid()}\n")
+    refused = _long_runs("0", "x", "--drain", stores=tmp_path)
+    assert refused.returncode == 1 and "no sweep run is running" in refused.stderr
