@@ -20,6 +20,7 @@ later trials are the same configurations as its earlier ones, but the machine an
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import shlex
@@ -31,7 +32,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from sweep.spec import SpecError, load_spec, select_trials
+from sweep.spec import SpecError, SweepSpec, load_spec, select_trials
 
 REPO = Path(__file__).resolve().parent.parent
 LONG_RUNS = REPO / "sweeps" / "long_runs.sh"
@@ -45,6 +46,12 @@ class PartLeft:
     trials: int  # the part's trials
     left: int  # not in the committed trials.csv
     seconds: float  # predicted wall seconds of its trials left, on one worker (nan: not timed)
+
+
+@functools.cache
+def plan_spec(sweep_file: str) -> SweepSpec:
+    """A plan's sweep file, loaded once per process (an 11,200-trial file takes about 1 s)."""
+    return load_spec(REPO / sweep_file)
 
 
 def plan_parts() -> list[tuple[int, str, tuple[str, ...]]]:
@@ -114,7 +121,7 @@ def remaining(figures: Path, first: int = 0) -> tuple[list[PartLeft], list[str]]
         if part < first:
             continue
         if sweep_file not in specs:
-            specs[sweep_file] = spec = load_spec(REPO / sweep_file)
+            specs[sweep_file] = spec = plan_spec(sweep_file)
             tables[sweep_file] = _committed(figures, spec.name)
             times[sweep_file] = seconds_per_trial(figures, spec.name, {t.cell for t in spec.trials})
             notes += [f"{spec.name}: {n}" for n in times[sweep_file][2]]

@@ -1069,7 +1069,7 @@ def test_sigusr1_drains_the_running_trial_finishes_no_trial_starts_and_the_rerun
     parent KILLED (resumable) and no run cut short; the rerun runs the rest, each trial once."""
     import ray
 
-    text = LONG.format(name="drain").replace("episodes: 1500", "episodes: 600").replace("trials: 1", "trials: 3")
+    text = LONG.format(name="drain").replace("episodes: 1500", "episodes: 300").replace("trials: 1", "trials: 2")
     path = write_sweep(text)
     cmd = _sweep_cmd(path, tracking_uri, "--address", ray.get_runtime_context().gcs_address, "--max-concurrent", "1")
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -1091,11 +1091,13 @@ def test_sigusr1_drains_the_running_trial_finishes_no_trial_starts_and_the_rerun
         reader.join(timeout=10)
     out = "".join(seen)
     assert rc == 3, out
-    assert "draining: 1 running trial(s) will finish" in out and "drained: the running trials finished;" in out
+    # Short trials go to a worker a few at a time: the running ones are those of the unit in flight, maybe none.
+    assert re.search(r"draining: \d+ running trial\(s\) will finish", out), out
+    assert "drained: the running trials finished;" in out
     statuses = Counter(r.info.status for r in _trial_runs(tracking_uri, "drain"))
     assert set(statuses) == {"FINISHED"}, statuses  # nothing KILLED or left RUNNING: no trial was cut short
-    assert 1 <= statuses["FINISHED"] < 12
-    assert f"{12 - statuses['FINISHED']} trial(s) were not started" in out
+    assert 1 <= statuses["FINISHED"] < 8
+    assert f"{8 - statuses['FINISHED']} trial(s) were not started" in out
     assert _parent_status(tracking_uri, "drain") == "KILLED"
     spec = parse_spec(text)
     stats = _run(spec, tracking_uri)

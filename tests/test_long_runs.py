@@ -8,7 +8,6 @@ touches no store) and select each part's trials from its sweep file with the CLI
 
 from __future__ import annotations
 
-import functools
 import os
 import subprocess
 from collections import Counter
@@ -17,8 +16,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from benchmarks.plan_remaining import plan_parts
-from sweep.spec import SweepSpec, load_spec, select_trials
+from benchmarks.plan_remaining import plan_parts, plan_spec
+from sweep.spec import SweepSpec, select_trials
 from tests.planted import figure2_result
 
 REPO = Path(__file__).resolve().parent.parent
@@ -37,9 +36,8 @@ def plan_trials() -> list[tuple[int, str, tuple[str, ...]]]:
     return [(n, f, tuple(t.key for t in select_trials(_spec(f), only))) for n, f, only in _plan()]
 
 
-@functools.cache
 def _spec(sweep_file: str) -> SweepSpec:
-    return load_spec(REPO / sweep_file)  # an 11,200-trial file takes about 1 s
+    return plan_spec(sweep_file)
 
 
 def test_the_plan_is_numbered_in_order_and_every_part_selects_trials(plan_trials):
