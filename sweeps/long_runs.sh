@@ -57,6 +57,16 @@ for i in $(seq 2 19); do PLAN+=("$MC --only trial=$(trials "$i")"); done        
 for i in $(seq 0 19); do PLAN+=("$ACRO --only m=100,153,235 --only trial=$(trials "$i")"); done
 for i in $(seq 0 19); do PLAN+=("sweeps/mountain_car_paper_action_bias.yaml --only trial=$(trials "$i")"); done
 
+# The plan's running sweep driver, from STORES/sweep.pid (queue.sh keeps its pid there while it runs), or nothing:
+# a sweep of another store, or a pid reused by another process, is not this plan's.
+driver_pid() {
+  local pid
+  pid=$(cat "$stores/sweep.pid" 2> /dev/null || true)
+  if [ -n "$pid" ] && [ -r "/proc/$pid/cmdline" ] && tr '\0' ' ' < "/proc/$pid/cmdline" | grep -q "sweep.cli run"; then
+    echo "$pid"
+  fi
+}
+
 if [ "${first}" = "--list" ]; then for k in "${!PLAN[@]}"; do echo "$k ${PLAN[$k]}"; done; exit 0; fi
 # --status: which part runs (or ran last) and its progress line, from the queue log and the sweep's output.
 if [ "${first}" = "--status" ]; then
@@ -71,7 +81,8 @@ if [ "${first}" = "--status" ]; then
   else echo "the last start is not a part of this plan (run by hand?): $job"; fi
   echo "started: ${last%% *}, on commit $(awk '{print $3}' <<< "$last")"
   grep -E ' (end|done|stopped|drained)' "$log" | tail -1 | sed 's/^/last event: /'
-  if pgrep -f "sweep.cli run" > /dev/null; then state="running"; else state="not running"; fi
+  pid=$(driver_pid)
+  if [ -n "$pid" ]; then state="running (pid $pid)"; else state="not running"; fi
   echo "sweep run: $state; its last progress line:"
   tail -c 4000 "$stores/sweep.out" 2> /dev/null | tr '\r' '\n' | grep -v '^$' | tail -1
   exit 0
@@ -80,8 +91,8 @@ fi
 # exits 3, and queue.sh and this plan stop there; the queue log names the part to resume from.  A driver of code
 # older than the drain leaves SIGUSR1 at its default, which would kill it: that is checked first and refused.
 if [ "${first}" = "--drain" ]; then
-  pid=$(cat "$stores/sweep.pid" 2> /dev/null || true)
-  if [ -z "$pid" ] || [ ! -r "/proc/$pid/cmdline" ] || ! tr '\0' ' ' < "/proc/$pid/cmdline" | grep -q "sweep.cli run"; then
+  pid=$(driver_pid)
+  if [ -z "$pid" ]; then
     echo "long_runs.sh: no sweep run is running from this plan (no live pid in $stores/sweep.pid)" >&2
     exit 1
   fi

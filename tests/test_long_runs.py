@@ -95,7 +95,8 @@ def test_status_names_the_part_its_commit_and_the_last_progress_line(tmp_path):
     assert lines[0] == f"part {part} (parts 0 to {len(_plan()) - 1}): {job}"
     assert lines[1] == f"started: 2001-01-01T00:01:00Z, on commit {sha}"
     assert lines[2] == "last event: 2001-01-01T00:00:00Z stopped after part 11 (stop-after-part); resume with FIRST=12"
-    assert lines[3].startswith("sweep run: ") and lines[-1] == "[#-] 3/120 done | 2 running"
+    # No driver of this store is running (no sweep.pid), whatever else runs on the machine.
+    assert lines[3] == "sweep run: not running; its last progress line:" and lines[-1] == "[#-] 3/120 done | 2 running"
     # A store folder the plan never ran in says so, and fails.
     empty = subprocess.run(
         ["bash", str(LONG_RUNS), "0", "x", "--status"],
