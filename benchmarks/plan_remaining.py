@@ -32,7 +32,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from sweep.spec import SpecError, SweepSpec, load_spec, select_trials
+from sweep.spec import SpecError, SweepSpec, Trial, load_spec, select_trials
 
 REPO = Path(__file__).resolve().parent.parent
 LONG_RUNS = REPO / "sweeps" / "long_runs.sh"
@@ -52,6 +52,12 @@ class PartLeft:
 def plan_spec(sweep_file: str) -> SweepSpec:
     """A plan's sweep file, loaded once per process (an 11,200-trial file takes about 1 s)."""
     return load_spec(REPO / sweep_file)
+
+
+@functools.cache
+def part_trials(sweep_file: str, only: tuple[str, ...]) -> tuple[Trial, ...]:
+    """A part's trials, as ``sweep run --only`` selects them, once per process."""
+    return select_trials(plan_spec(sweep_file), only)
 
 
 def plan_parts() -> list[tuple[int, str, tuple[str, ...]]]:
@@ -127,7 +133,7 @@ def remaining(figures: Path, first: int = 0) -> tuple[list[PartLeft], list[str]]
             notes += [f"{spec.name}: {n}" for n in times[sweep_file][2]]
         done = set(tables[sweep_file]["key"])
         by_game, overall, _ = times[sweep_file]
-        trials = select_trials(specs[sweep_file], only)
+        trials = part_trials(sweep_file, only)
         left = [t for t in trials if t.key not in done]
         seconds = sum(by_game.get(t.config.env_id, overall) for t in left)
         out.append(PartLeft(part, sweep_file, only, len(trials), len(left), seconds if left else 0.0))

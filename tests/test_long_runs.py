@@ -16,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from benchmarks.plan_remaining import plan_parts, plan_spec
+from benchmarks.plan_remaining import part_trials, plan_parts, plan_spec
 from sweep.spec import SweepSpec, select_trials
 from tests.planted import figure2_result
 
@@ -33,7 +33,7 @@ def _plan() -> list[tuple[int, str, list[str]]]:
 @pytest.fixture(scope="module")
 def plan_trials() -> list[tuple[int, str, tuple[str, ...]]]:
     """(part, sweep file, the trial keys it selects) for every part; a bad selection raises here."""
-    return [(n, f, tuple(t.key for t in select_trials(_spec(f), only))) for n, f, only in _plan()]
+    return [(n, f, tuple(t.key for t in part_trials(f, tuple(only)))) for n, f, only in _plan()]
 
 
 def _spec(sweep_file: str) -> SweepSpec:
