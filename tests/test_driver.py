@@ -1066,7 +1066,8 @@ def test_sigusr1_drains_the_running_trial_finishes_no_trial_starts_and_the_rerun
     ray_local, tracking_uri, write_sweep, tmp_path
 ):
     """``kill -USR1`` to the driver: the trial running then finishes, no other starts, the driver exits 3 with the
-    parent KILLED (resumable) and no run cut short; the rerun runs the rest, each trial once."""
+    parent KILLED (resumable) and no run cut short, and the store says so to the next run (its dry run; that a rerun
+    then runs each missing trial once is the resume tests' matter)."""
     import ray
 
     text = LONG.format(name="drain").replace("episodes: 1500", "episodes: 300").replace("trials: 1", "trials: 2")
@@ -1099,10 +1100,10 @@ def test_sigusr1_drains_the_running_trial_finishes_no_trial_starts_and_the_rerun
     assert 1 <= statuses["FINISHED"] < 8
     assert f"{8 - statuses['FINISHED']} trial(s) were not started" in out
     assert _parent_status(tracking_uri, "drain") == "KILLED"
-    spec = parse_spec(text)
-    stats = _run(spec, tracking_uri)
-    assert stats.exit_code == 0 and stats.already_done == statuses["FINISHED"]
-    _assert_exactly_once(tracking_uri, spec)
+    dry = subprocess.run([*cmd, "--dry-run"], cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120)
+    assert dry.returncode == 0, dry.stdout + dry.stderr
+    n = statuses["FINISHED"]
+    assert f": {n} of them FINISHED; sweep run would run {8 - n}" in dry.stdout, dry.stdout
 
 
 @pytest.fixture
