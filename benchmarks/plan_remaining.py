@@ -94,18 +94,17 @@ def _game_means(table: pd.DataFrame, cells: set[str] | None = None) -> tuple[dic
     return groups.mean().to_dict(), groups.size().to_dict()
 
 
-def seconds_per_trial(figures: Path, name: str, cells: set[str]) -> tuple[dict[str, float], float, list[str]]:
+def seconds_per_trial(
+    reports: dict[str, pd.DataFrame], name: str, cells: set[str]
+) -> tuple[dict[str, float], float, list[str]]:
     """The predicted seconds of one trial of report ``name`` (whose grid has ``cells``) per game, its mean over
-    games, and notes on borrowed games (module docstring)."""
-    own, _ = _game_means(_committed(figures, name))
+    games, and notes on borrowed games (module docstring); ``reports`` holds every committed trials.csv by name."""
+    own, _ = _game_means(reports[name]) if name in reports else ({}, {})
     overall = sum(own.values()) / len(own) if own else math.nan
     means, notes = dict(own), []
     if not own:
         return means, overall, notes
-    others = {}
-    for path in sorted(figures.glob("*/trials.csv")):
-        if path.parent.name != name:
-            others[path.parent.name] = _game_means(_committed(figures, path.parent.name), cells)
+    others = {other: _game_means(table, cells) for other, table in reports.items() if other != name}
     games = {g for m, _ in others.values() for g in m} - set(own)
     for game in sorted(games):
         source = max((o for o in others if game in others[o][0]), key=lambda o: others[o][1][game])
@@ -123,13 +122,15 @@ def remaining(figures: Path, first: int = 0) -> tuple[list[PartLeft], list[str]]
     """Every part from ``first`` on (its trials, those not committed, their predicted seconds), and the notes on
     games whose time was borrowed from another report."""
     out, specs, tables, times, notes = [], {}, {}, {}, []
+    # Each committed report read once: every sweep file's time may borrow from any of them.
+    reports = {p.parent.name: _committed(figures, p.parent.name) for p in sorted(figures.glob("*/trials.csv"))}
     for part, sweep_file, only in plan_parts():
         if part < first:
             continue
         if sweep_file not in specs:
             specs[sweep_file] = spec = plan_spec(sweep_file)
-            tables[sweep_file] = _committed(figures, spec.name)
-            times[sweep_file] = seconds_per_trial(figures, spec.name, {t.cell for t in spec.trials})
+            tables[sweep_file] = reports.get(spec.name, _committed(figures, spec.name))
+            times[sweep_file] = seconds_per_trial(reports, spec.name, {t.cell for t in spec.trials})
             notes += [f"{spec.name}: {n}" for n in times[sweep_file][2]]
         done = set(tables[sweep_file]["key"])
         by_game, overall, _ = times[sweep_file]
