@@ -96,6 +96,7 @@ if [ "${first}" = "--drain" ]; then
     echo "long_runs.sh: no sweep run is running from this plan (no live pid in $stores/sweep.pid)" >&2
     exit 1
   fi
+  # Bit 9 of the caught-signal mask is SIGUSR1 (signal 10), sweep.processes.DRAIN_SIGNAL.
   caught=$(awk '/^SigCgt:/ {print $2}' "/proc/$pid/status")
   if (( (16#$caught >> 9) & 1 )); then
     kill -USR1 "$pid"
