@@ -6,7 +6,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from sweep.report.pairings import main, pairing_counts, pairing_table
+from sweep.report.pairings import main, pairing_counts, pairing_table, row_names
 
 ALPHAS = {
     "alpha-from-paper": {1000: (0.5, 0.01), 5000: (0.5, 0.05)},
@@ -107,3 +107,11 @@ def test_the_command_writes_the_table_counts_and_figure_and_refuses_a_folder_wit
     empty.mkdir()
     assert main([str(reports[0]), str(empty), "--out", str(tmp_path / "x.csv")]) == 2
     assert "welch_games.csv" in capsys.readouterr().err and not (tmp_path / "x.csv").exists()
+
+
+def test_the_figure_names_each_row_by_what_its_folder_adds_to_the_shared_sweep_name():
+    both = ["atari_training_comparison-alpha-from-paper", "atari_training_comparison-alpha-from-file"]
+    assert row_names(both) == {both[0]: "alpha from paper", both[1]: "alpha from file"}
+    # Nothing shared, or a folder that is the bare sweep name: every row keeps its whole name.
+    for names in (["a-alpha-from-paper", "b-alpha-from-file"], ["atari_training_comparison", both[0]]):
+        assert row_names(names) == {n: n for n in names}

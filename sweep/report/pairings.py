@@ -13,7 +13,8 @@ stacks any such report folders into one table and draws them as one verdict map:
 
 A row per (analysis, m), a column per game, each cell coloured by its verdict at 99% (the colours of
 ``sweep.report.screen``) and labelled with Welch's p and the two alphas; beside each row its counts and the
-paper's.  The analysis is named by its report folder.
+paper's.  The analysis is named by its report folder (in the table; the figure drops the sweep name that the
+folders share, so a row reads "alpha from paper").
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import pandas as pd
 
 from sweep.report.screen import VERDICT_COLOURS, verdict_legend
 
-__all__ = ["pairing_table", "pairing_counts", "plot_pairings", "main"]
+__all__ = ["pairing_table", "pairing_counts", "row_names", "plot_pairings", "main"]
 
 _VERDICTS = {"better": "tug_of_war better", "worse": "standard better", "no_difference": "indistinguishable"}
 """``welch_games.csv``'s verdicts (tug-of-war, the method, against standard hashing, the baseline) in the names
@@ -82,6 +83,16 @@ def pairing_counts(report_dirs: list[Path]) -> pd.DataFrame:
     return out[["analysis", *[c for c in out.columns if c != "analysis"]]]
 
 
+def row_names(analyses: list[str]) -> dict[str, str]:
+    """Each analysis's row label: its folder name less the sweep name that all of them share, dashes as spaces
+    ("atari_training_comparison-alpha-from-paper" reads "alpha from paper"); the whole name where nothing is shared
+    or nothing would be left."""
+    heads = {a.split("-", 1)[0] for a in analyses}
+    if len(heads) != 1 or any("-" not in a for a in analyses):
+        return {a: a for a in analyses}
+    return {a: a.split("-", 1)[1].replace("-", " ") for a in analyses}
+
+
 def plot_pairings(table: pd.DataFrame, counts: pd.DataFrame, path: Path) -> Path:
     """The verdict map: a row per (analysis, m), a column per game, and the counts beside each row."""
     import matplotlib
@@ -115,15 +126,18 @@ def plot_pairings(table: pd.DataFrame, counts: pd.DataFrame, path: Path) -> Path
     ax.set_xlim(0, len(games) + 2.6)
     ax.set_ylim(len(rows), 0)
     ax.set_xticks([k + 0.5 for k in range(len(games))], games, fontsize=7)
-    ax.set_yticks([k + 0.5 for k in range(len(rows))], [f"{a}\nm = {m:,}" for a, m in rows], fontsize=7)
+    names = row_names([a for a, _ in rows])
+    ax.set_yticks([k + 0.5 for k in range(len(rows))], [f"{names[a]}\nm = {m:,}" for a, m in rows], fontsize=7)
     ax.tick_params(length=0)
     for side in ("top", "right", "bottom"):
         ax.spines[side].set_visible(False)
     ax.legend(
         handles=verdict_legend(), loc="upper center", bbox_to_anchor=(0.4, -0.08), ncol=4, fontsize=7, frameon=False
     )
+    shared = {a.split("-", 1)[0] for a, _ in rows}
     ax.set_title(
-        "Tug-of-war against standard hashing per game, Welch's test at 99% (cell: p; alpha tug-of-war / standard)",
+        (f"{shared.pop()}: t" if names != {a: a for a, _ in rows} else "T")
+        + "ug-of-war against standard hashing per game, Welch's test at 99% (cell: p; alpha tug-of-war / standard)",
         fontsize=8,
     )
     fig.tight_layout()
