@@ -181,6 +181,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         left = sum(p.left for p in mine)
         untimed = [p.part for p in mine if p.left and math.isnan(p.seconds)]
         hours = sum(p.seconds for p in mine if p.left and not math.isnan(p.seconds)) / 3600 / args.workers
+        timed = [p.part for p in mine if p.left and not math.isnan(p.seconds)]
+        if untimed and not timed:  # nothing to sum: "0.0 h" would read as done
+            print(f"  {sweep_file}: {left} trials left, not timed (parts {untimed[0]}-{untimed[-1]})")
+            continue
         note = f"; parts {untimed[0]}-{untimed[-1]} not timed" if untimed else ""
         print(f"  {sweep_file}: {left} trials left, {hours:.1f} h{note}")
     timed_hours = sum(p.seconds for p in parts if p.left and not math.isnan(p.seconds)) / 3600 / args.workers

@@ -77,7 +77,10 @@ def test_the_command_prints_the_totals_and_refuses_bad_input(figures, capsys):
     # Freeway, Seaquest, and 3 games timed nowhere here, at the file's own mean (200 s); on 2 workers.
     hours = (117 * 200.0 + 120 * 160.0 + 3 * 120 * 200.0) / 3600 / 2
     assert f"  {COMPARE}: 597 trials left, {hours:.1f} h\n" in out
-    assert "sweeps/mountain_car_paper_replacing.yaml: 10080 trials left, 0.0 h; parts " in out
+    # A file with no timed part says so, not "0.0 h", which would read as done.
+    mc = "sweeps/mountain_car_paper_replacing.yaml"
+    mc_parts = [n for n, f, _ in plan_parts() if f == mc and n > _part("Freeway")]
+    assert f"{mc}: 10080 trials left, not timed (parts {mc_parts[0]}-{mc_parts[-1]})\n" in out
     for argv, words in (
         (["--workers", "0"], "--workers"),
         (["--figures", str(figures / "absent")], "--figures"),
