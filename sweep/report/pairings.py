@@ -134,9 +134,10 @@ def plot_pairings(table: pd.DataFrame, counts: pd.DataFrame, path: Path) -> Path
     ax.legend(
         handles=verdict_legend(), loc="upper center", bbox_to_anchor=(0.4, -0.08), ncol=4, fontsize=7, frameon=False
     )
-    shared = {a.split("-", 1)[0] for a, _ in rows}
+    # Where row_names dropped the shared sweep name, the title carries it.
+    renamed = any(label != a for a, label in names.items())
     ax.set_title(
-        (f"{shared.pop()}: t" if names != {a: a for a, _ in rows} else "T")
+        (f"{rows[0][0].split('-', 1)[0]}: t" if renamed else "T")
         + "ug-of-war against standard hashing per game, Welch's test at 99% (cell: p; alpha tug-of-war / standard)",
         fontsize=8,
     )
