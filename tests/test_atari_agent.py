@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from agents.atari import (
     AtariAgent,
@@ -207,3 +208,38 @@ def test_frame_budget_counts_agent_steps_and_drops_the_cut_episode():
     # Progress is told the step budget, by which training ended: done in full, though no episode was.
     assert reports[-1] == (0, 1000, 501, 501)  # (episodes done, planned, agent steps, step budget)
     assert training_share(*reports[-1]) == 1.0
+
+
+@pytest.mark.parametrize("method", ["standard", "tug_of_war"])
+def test_until_its_first_reward_the_agent_keeps_zero_weights_and_plays_uniformly(method):
+    """What ``benchmarks.first_point`` rests on: from zero weights, every delta is 0 while every reward is,
+    so the weights stay 0, every Q ties, and the agent's play is uniformly random play, under either method."""
+    ale = make_ale("ALE/Freeway-v5", "paper", 5)
+    actions = ale.getLegalActionSet()
+    locator = AvatarLocator(ale, actions)
+    agent = AtariAgent(
+        len(actions),
+        Hasher(method, 1000, 7),
+        seed=3,
+        layout="per_action",
+        alpha=0.5,
+        gamma=0.999,
+        lambda_=0.0,
+        epsilon=0.05,
+    )
+    agent.set_learning(True)
+    screen = np.zeros((210, 160), np.uint8)
+    ale.reset_game()
+    ale.getScreen(screen)
+    counts = np.zeros(len(actions), np.int64)
+    action = agent.begin_episode(screen, locator.locate(0, screen=screen))
+    for step in range(1, 720):
+        counts[action] += 1
+        reward = ale.act(actions[action])
+        assert reward == 0  # a crossing takes far longer than random play's first 720 steps here
+        ale.getScreen(screen)
+        action = agent.step(reward, screen, locator.locate(step, screen=screen))
+        assert not agent.q.any()
+    assert not agent.state.base.any() and not agent.state.trace_g.any()
+    # Uniform over the 18 actions: 40 expected each; a greedy first-index tie-break would put 95% on one.
+    assert stats.chisquare(counts).pvalue > 1e-3, counts
