@@ -5,7 +5,16 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from benchmarks.first_point import events_and_exposure, first_points, main, rate_interval, rates_differ, summarise
+from benchmarks.first_point import (
+    effective_steps,
+    events_and_exposure,
+    first_points,
+    main,
+    rate_interval,
+    rates_differ,
+    summarise,
+    window_against_step,
+)
 
 GAME = "ALE/Freeway-v5"
 
@@ -36,6 +45,10 @@ def test_first_points_and_the_episodes_at_risk():
     # episodes 2 and 3 only: a (its first point at 2) and b are at risk there, c is not
     assert events_and_exposure(table, 2, None) == (1, 1 + 2)
     assert events_and_exposure(table, 0, 2) == (1, 2 + 2 + 1)
+    # the window after the first point: a has 1 episode after it, c has 3
+    one = first_points(curves, trials, GAME, window=1).set_index("key")["return_window"]
+    two = first_points(curves, trials, GAME, window=2).set_index("key")["return_window"]
+    assert one["a"] == 3 and np.isnan(two["a"]) and one["c"] == 0 and two["c"] == 0 and np.isnan(one["b"])
 
 
 def test_rates_are_tested_exactly():
@@ -80,3 +93,29 @@ def test_bad_arguments_name_the_flag(tmp_path, capsys):
     assert "--game: ALE/Pong-v5 is not in" in capsys.readouterr().err
     assert main([str(tmp_path), "--game", GAME, "--random-episodes", "0"]) == 2
     assert "--random-episodes: must be 1 or more" in capsys.readouterr().err
+    assert main([str(tmp_path), "--game", GAME, "--window", "0"]) == 2
+    assert "--window: must be 1 or more" in capsys.readouterr().err
+
+
+def test_the_window_is_read_against_the_effective_step():
+    """Returns built to fall with log(alpha ||phi~||^2 / k) and not to depend on the method: the fit finds
+    the slope within its standard errors and no method effect; the effective step uses the game's norm."""
+    norms = pd.DataFrame([{"game": "Freeway", "standard_1000_mean": 20.0, "tug_of_war_1000_mean": 1.0}])
+    rng = np.random.default_rng(5)
+    rows = []
+    for method in ("standard", "tug_of_war"):
+        for alpha in (0.001, 0.01, 0.05, 0.2, 0.5):
+            for _ in range(6):
+                rows.append({"hashing": method, "m": 1000, "alpha": alpha})
+    table = pd.DataFrame(rows)
+    table["effective_step"] = effective_steps(table, norms, "Freeway")
+    assert table["effective_step"].iloc[0] == pytest.approx(0.02) and table["effective_step"].iloc[-1] == 0.5
+    assert np.isnan(effective_steps(table, norms, "Pong")).all()
+    table["return_window"] = 5.0 - 3.0 * np.log(table["effective_step"]) + rng.normal(0, 1.0, len(table))
+    fit = window_against_step(table)
+    slope, se, _ = fit["per_log_step"]
+    assert abs(slope + 3.0) < 4 * se and fit["spearman_cases"] < -0.9
+    assert fit["tug_of_war_given_step"][2] > 1e-3
+    shifted = table.assign(return_window=table["return_window"] + 4.0 * (table["hashing"] == "tug_of_war"))
+    effect, se, p = window_against_step(shifted)["tug_of_war_given_step"]
+    assert abs(effect - 4.0) < 4 * se and p < 1e-3
