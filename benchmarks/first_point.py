@@ -45,6 +45,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from sweep.report.atari import game_name
 from sweep.report.random_play import RANDOM_PLAY_FILE, random_play
 
 PROTOCOL = "paper"  # the protocol of every Atari sweep file that reports learning curves
@@ -100,7 +101,7 @@ def first_points(curves: pd.DataFrame, trials: pd.DataFrame, env_id: str, window
         first = int(hits[0]) if len(hits) else None
         after = float(r[first + 1 :].mean()) if first is not None and first + 1 < len(r) else float("nan")
         span = (
-            float(r[first + 1 : first + 1 + window].mean()) if first is not None and first + window < len(r) else None
+            float(r[first + 1 : first + 1 + window].mean()) if first is not None and first + window < len(r) else np.nan
         )
         t = keys.loc[key]
         rows.append(
@@ -112,7 +113,7 @@ def first_points(curves: pd.DataFrame, trials: pd.DataFrame, env_id: str, window
                 "episodes": len(r),
                 "first_point": np.nan if first is None else first,
                 "return_after": after,
-                "return_window": np.nan if span is None else span,
+                "return_window": span,
             }
         )
     return pd.DataFrame(rows)
@@ -251,7 +252,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if table.empty:
         print(f"first_point: --game: {curves_path} has no episodes of {args.game}", file=sys.stderr)
         return 2
-    table["effective_step"] = effective_steps(table, pd.read_csv(args.norms), args.game.split("/")[-1].split("-")[0])
+    game = game_name(args.game)  # the norms file's and the figure's name of it, e.g. Freeway
+    table["effective_step"] = effective_steps(table, pd.read_csv(args.norms), game)
     out = args.out or Path("out") / "first_point"
     out.mkdir(parents=True, exist_ok=True)
 
@@ -262,7 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary = summarise(table, scores[args.game])
     table.to_csv(out / "first_point.csv", index=False)
     random.to_csv(out / RANDOM_PLAY_FILE, index=False)
-    plot(table, summary, out / "first_point.png", args.game.removeprefix("ALE/").removesuffix("-v5"))
+    plot(table, summary, out / "first_point.png", game)
     for name, value in summary.items():
         if not name.startswith("per_"):
             print(f"  {name}: {value}")
