@@ -11,7 +11,7 @@ import math
 import pandas as pd
 import pytest
 
-from benchmarks.plan_remaining import REPO, main, plan_parts, remaining
+from benchmarks.plan_remaining import REPO, SCREENS, main, part_trials, plan_parts, plan_spec, remaining
 from sweep.spec import load_spec, select_trials
 
 COMPARE = "sweeps/atari_training_comparison.yaml"
@@ -88,3 +88,80 @@ def test_the_command_prints_the_totals_and_refuses_bad_input(figures, capsys):
     ):
         assert main([*argv, "--figures", str(figures)] if "--figures" not in argv else argv) == 2
         assert words in capsys.readouterr().err
+
+
+def _screen_rows(spec, cells):
+    """One planted screen trial per cell, its i-th cell with last episodes of 100 + i steps and evaluation
+    episodes of 50 + i steps (1,000 training and 100 evaluation episodes, as the screens), and the agent steps one
+    trial of ``spec`` (10,000 and 500) is then predicted to take, per cell.  The first cell's trial diverged: it
+    counts at the steps it took."""
+    rows, predicted = [], {}
+    for i, cell in enumerate(cells):
+        length, evaluation = 100 + i, 50 + i
+        steps = 1000 * length + 100 * evaluation
+        diverged = i == 0
+        rows.append(dict(cell=cell, env_id=spec.trials[0].config.env_id, steps=steps, final_score=-length,
+                         eval_length_mean=evaluation, outcome="diverged" if diverged else "completed"))  # fmt: skip
+        predicted[cell] = steps if diverged else 10_000 * length + 500 * evaluation
+    return pd.DataFrame(rows), predicted
+
+
+@pytest.fixture(scope="module")
+def screened(tmp_path_factory):
+    """Committed reports: two timed trials of run (a) (1M agent steps a second on Mountain Car), the screens of runs
+    (a), (b) and (c), and what each screen predicts per cell."""
+    figures = tmp_path_factory.mktemp("screened")
+    predicted = {}
+    for name, screen in SCREENS.items():
+        spec = plan_spec(f"sweeps/{name}.yaml")
+        table, predicted[name] = _screen_rows(spec, list(dict.fromkeys(t.cell for t in spec.trials)))
+        (figures / screen).mkdir()
+        table.to_csv(figures / screen / "trials.csv", index=False)
+    spec = plan_spec("sweeps/mountain_car_paper_replacing.yaml")
+    two = spec.trials[:2]
+    rows = [dict(key=t.key, cell=t.cell, env_id=t.config.env_id, steps=s, seconds=s / 1e6)
+            for t, s in zip(two, (3e6, 1e6), strict=True)]  # fmt: skip
+    (figures / spec.name).mkdir()
+    pd.DataFrame(rows).to_csv(figures / spec.name / "trials.csv", index=False)
+    return figures, predicted, two
+
+
+def _file_parts(parts, name):
+    return [p for p in parts if p.sweep_file == f"sweeps/{name}.yaml"]
+
+
+def test_a_file_with_no_timed_trial_is_timed_from_its_screen_at_its_environments_rate(screened):
+    figures, predicted, two = screened
+    parts, notes = remaining(figures, first=0)
+    # Run (c), Mountain Car: each trial left costs its cell's predicted steps at run (a)'s 1M agent steps a second.
+    bias = _file_parts(parts, "mountain_car_paper_action_bias")
+    spec = plan_spec("sweeps/mountain_car_paper_action_bias.yaml")
+    for p in bias:
+        want = sum(predicted[spec.name][t.cell] / 1e6 for t in part_trials(p.sweep_file, p.only))
+        assert p.left == p.trials and p.seconds == pytest.approx(want, rel=1e-12)
+    assert f"{spec.name}: timed from {SCREENS[spec.name]}'s trials, at MountainCar-v0 1.00M agent steps/s" in "\n".join(
+        notes
+    )
+    # Run (b), the book's Acrobot: no committed trial times that environment; --rate does.
+    assert all(math.isnan(p.seconds) for p in _file_parts(parts, "acrobot_book_paper_replacing"))
+    assert any("give --rate AcrobotBook-v0=STEPS_PER_SECOND" in n for n in notes)
+    book = plan_spec("sweeps/acrobot_book_paper_replacing.yaml")
+    parts, _ = remaining(figures, first=0, rates={"AcrobotBook-v0": 2e5})
+    for p in _file_parts(parts, book.name):
+        want = sum(predicted[book.name][t.cell] / 2e5 for t in part_trials(p.sweep_file, p.only))
+        assert p.seconds == pytest.approx(want, rel=1e-12)
+    # Run (a) is timed by its own trials (mean 2 s), and its screen only checks the model against them.
+    assert all(p.seconds == pytest.approx(2.0 * p.left) for p in _file_parts(parts, "mountain_car_paper_replacing"))
+    a = "mountain_car_paper_replacing"
+    ratio = (predicted[a][two[0].cell] + predicted[a][two[1].cell]) / (3e6 + 1e6)
+    assert f"{a}: {SCREENS[a]}'s trials predict {ratio:.2f} times the agent steps" in "\n".join(notes)
+
+
+def test_rate_is_refused_unless_it_is_an_environment_and_a_positive_number(screened, capsys):
+    figures, _, _ = screened
+    for bad in ("AcrobotBook-v0", "AcrobotBook-v0=fast", "AcrobotBook-v0=0", "=5"):
+        assert main(["--rate", bad, "--figures", str(figures)]) == 2
+        assert "--rate" in capsys.readouterr().err
+    assert main(["--from", "34", "--rate", "AcrobotBook-v0=2e5", "--figures", str(figures), "--workers", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "sweeps/acrobot_book_paper_replacing.yaml: 4200 trials left, " in out and "not timed" not in out
