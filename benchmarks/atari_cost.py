@@ -4,6 +4,9 @@
         [--tracking-uri URI] [--cores 64,256,1024] [--out cost.csv]
     python -m benchmarks.atari_cost sweeps/atari_paper.yaml --from sweeps/atari_alpha_sweep.yaml \
         --trials-csv docs/figures/atari_alpha_sweep/trials.csv [--tracking-uri URI]
+    python -m benchmarks.atari_cost sweeps/atari_paper.yaml \
+        --from sweeps/atari_alpha_sweep.yaml --trials-csv docs/figures/atari_alpha_sweep/trials.csv \
+        --from sweeps/atari_training_comparison.yaml --trials-csv docs/figures/atari_training_comparison/trials.csv
 
 An Atari trial's cost is its agent steps, and they depend on how long the episodes of the learned
 policy are, which differs by game and changes as the agent learns.  So each FINISHED trial of the
@@ -15,12 +18,16 @@ stops).  The prediction per game is the mean over the short sweep's trials of th
 long sweep's trials of that game; agent steps per second are the short trials' own, per game (their
 steps over their seconds, both summed).
 
+Several short sweeps of the same games and budget (``--from`` repeated: the alpha sweep and the method
+comparison, each 1,000,000 frames a trial) pool their trials: each stands for one long trial as above, and
+each game's speed is over all of its timed trials.
+
 A short sweep run over several machines is in no one store: ``--trials-csv`` carries in the trials of
-committed reports, as ``sweep report --trials-csv`` does (``sweep.report.carried``; ``--from`` is then
-the short sweep's file), their episodes from the ``curves.csv.gz`` beside each trials.csv, and their
-speed from its ``seconds`` column.  A trials.csv written before that column existed gives a trial's
-episodes and outcome but no speed: the agent steps per second are then the other trials' (blank where a
-game has no timed trial).
+committed reports, as ``sweep report --trials-csv`` does (``sweep.report.carried``; ``--from`` is then the
+short sweep's file, and each trials.csv goes to the first ``--from`` file that holds all of its trials), their
+episodes from the ``curves.csv.gz`` beside each trials.csv, and their speed from its ``seconds`` column.  A
+trials.csv written before that column existed gives a trial's episodes and outcome but no speed: the agent
+steps per second are then the other trials' (blank where a game has no timed trial).
 
 Wall time on a cluster of C cores is at least the core-hours over C, and at least the longest single
 trial (a trial runs on one core): the table gives the larger.  Where the long sweep has FINISHED
@@ -92,8 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.atari_cost", description=__doc__.split("\n\n")[0])
     ap.add_argument("sweep", type=Path, help="the long sweep file")
     ap.add_argument(
-        "--from", dest="short", required=True,
-        help="the finished short sweep: its name in the store, or its file (needed with --trials-csv)",
+        "--from", dest="short", required=True, action="append",
+        help="a finished short sweep: its name in the store, or its file (needed with --trials-csv); repeatable",
     )  # fmt: skip
     ap.add_argument(
         "--trials-csv", action="append", default=[], metavar="CSV",
@@ -115,16 +122,38 @@ def main(argv: list[str] | None = None) -> int:
     try:
         spec = load_spec(args.sweep)
         cores = [int(c) for c in args.cores.split(",")]
-        short_name, carried = args.short, None
+        # (name in the store, the trials.csv files carried for it, their rows) per short sweep.
+        shorts: list[tuple[str, list[str], pd.DataFrame | None]] = []
         if args.trials_csv:
-            if not Path(args.short).is_file():
-                raise ValueError(f"--from: with --trials-csv, give the short sweep's file, not {args.short!r}")
-            short = load_spec(args.short)
-            short_name = short.name
-            carried = carried_runs(short, args.trials_csv)
+            short_specs = []
+            for given in args.short:
+                if not Path(given).is_file():
+                    raise ValueError(f"--from: with --trials-csv, give the short sweep's file, not {given!r}")
+                short_specs.append(load_spec(given))
+            assigned: dict[str, list[str]] = {s.name: [] for s in short_specs}
+            for path in args.trials_csv:
+                refusals = []
+                for short in short_specs:
+                    try:
+                        carried_runs(short, [path])
+                    except CarriedError as err:
+                        refusals.append(err)
+                        continue
+                    assigned[short.name].append(path)
+                    break
+                else:
+                    if len(short_specs) == 1:
+                        raise refusals[0]
+                    raise CarriedError(f"--trials-csv {path}: not the trials of any --from file ({refusals[0]})")
+            for short in short_specs:
+                csvs = assigned[short.name]
+                shorts.append((short.name, csvs, carried_runs(short, csvs) if csvs else None))
+        else:
+            shorts = [(name, [], None) for name in args.short]
     except (SpecError, ValueError, CarriedError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    short_name = " + ".join(name for name, _, _ in shorts)
     if spec.feature_kind != "atari":
         print(f"error: {args.sweep} is not an Atari sweep (use benchmarks.paper_cost)", file=sys.stderr)
         return 2
@@ -151,39 +180,45 @@ def main(argv: list[str] | None = None) -> int:
         if ratio is not None:
             backtests[game].append(ratio)
 
-    # The store's runs and the carried ones, merged as sweep report merges them: a key in both must carry the
-    # same numbers, and its store run is the one used.
-    try:
-        runs, _ = load_runs(tr.uri, short_name)
-        if not runs.empty:  # oldest first: the FINISHED run of a key that ``finished`` takes
-            runs = runs.sort_values("start_time", kind="stable")
-    except TrackingError:  # no such sweep in the store: only the carried trials, if any
-        runs = pd.DataFrame()
-    try:
+    def add_short(name: str, csvs: list[str], carried: pd.DataFrame | None) -> int:
+        """Every FINISHED trial of one short sweep into ``per_game``; returns how many carried trials lacked episodes.
+
+        The store's runs and the carried ones are merged as sweep report merges them: a key in both must carry the
+        same numbers, and its store run is the one used (``CarriedError``)."""
+        try:
+            runs, _ = load_runs(tr.uri, name)
+            if not runs.empty:  # oldest first: the FINISHED run of a key that ``finished`` takes
+                runs = runs.sort_values("start_time", kind="stable")
+        except TrackingError:  # no such sweep in the store: only the carried trials, if any
+            runs = pd.DataFrame()
         runs = merge_runs(runs, carried) if carried is not None else runs
+        key = f"tags.{TAG_KEY}"
+        fin = runs[runs["status"] == "FINISHED"].drop_duplicates(key) if not runs.empty else runs
+        from_files = is_carried(fin) if not fin.empty else pd.Series(dtype=bool)
+        curves = carried_curves(csvs, set(fin.loc[from_files, key])) if from_files.any() else None
+        episodes = dict(tuple(curves.groupby("key"))) if curves is not None else {}
+        no_curve = 0
+        for row, carried_row in zip(fin.to_dict("records"), from_files, strict=True):
+            diverged = row.get("tags.outcome") == "diverged"
+            # A trial that diverged in its first episode has no episode to write to curves.csv.gz, and it counts:
+            # leaving such trials out made Seaquest's diverged fraction 4 of 52 instead of 12 of 60.
+            if carried_row and row[key] not in episodes and not diverged:
+                no_curve += 1
+                continue
+            if carried_row:
+                lengths = np.asarray(episodes[row[key]]["length"], dtype=float) if row[key] in episodes else np.zeros(0)
+            else:
+                lengths = np.asarray(tr.read_curve(row["run_id"])["length"], dtype=float)
+            seconds = row.get("metrics.seconds")  # absent from a trials.csv older than the column
+            seconds = float(seconds) if seconds and not pd.isna(seconds) else float("nan")
+            add(str(row.get("params.env_id", "")), lengths, diverged, seconds, float(row["metrics.steps"]))
+        return no_curve
+
+    try:
+        no_curve = sum(add_short(name, csvs, carried) for name, csvs, carried in shorts)
     except CarriedError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    key = f"tags.{TAG_KEY}"
-    fin = runs[runs["status"] == "FINISHED"].drop_duplicates(key) if not runs.empty else runs
-    from_files = is_carried(fin) if not fin.empty else pd.Series(dtype=bool)
-    curves = carried_curves(args.trials_csv, set(fin.loc[from_files, key])) if from_files.any() else None
-    episodes = dict(tuple(curves.groupby("key"))) if curves is not None else {}
-    no_curve = 0
-    for row, carried_row in zip(fin.to_dict("records"), from_files, strict=True):
-        diverged = row.get("tags.outcome") == "diverged"
-        # A trial that diverged in its first episode has no episode to write to curves.csv.gz, and it counts:
-        # leaving such trials out made Seaquest's diverged fraction 4 of 52 instead of 12 of 60.
-        if carried_row and row[key] not in episodes and not diverged:
-            no_curve += 1
-            continue
-        if carried_row:
-            lengths = np.asarray(episodes[row[key]]["length"], dtype=float) if row[key] in episodes else np.zeros(0)
-        else:
-            lengths = np.asarray(tr.read_curve(row["run_id"])["length"], dtype=float)
-        seconds = row.get("metrics.seconds")  # absent from a trials.csv older than the column
-        seconds = float(seconds) if seconds and not pd.isna(seconds) else float("nan")
-        add(str(row.get("params.env_id", "")), lengths, diverged, seconds, float(row["metrics.steps"]))
     if no_curve:
         print(f"note: {no_curve} carried trials have no episodes in a curves.csv.gz and are left out", file=sys.stderr)
     if not per_game:

@@ -54,12 +54,14 @@ def test_more_episodes_run_at_the_last_episodes_length_and_a_frame_budget_stops_
 EARLY_STEPS, EARLY_SECONDS = 77, 0.77
 
 
-def _plant(make_sweep_store, label: str, early_divergence: bool = False):
-    """The short sweep's trials, finished in a new store as a sweep logs them; returns (uri, spec)."""
-    uri, tr, spec, exp, parent = make_sweep_store(label, SHORT)
+def _plant(make_sweep_store, label: str, early_divergence: bool = False, text: str = SHORT, longer: int = 0,
+           rate: float = 1000.0):  # fmt: skip
+    """The short sweep's trials (``text``), finished in a new store as a sweep logs them, their episodes ``longer``
+    steps longer than ``_lengths``'s, at ``rate`` agent steps a second; returns (uri, spec)."""
+    uri, tr, spec, exp, parent = make_sweep_store(label, text)
     for t in spec.trials:
-        lengths = _lengths(t.config.env_id, t.index)
-        outcome, steps, seconds = "completed", int(lengths.sum()), lengths.sum() / 1000.0
+        lengths = _lengths(t.config.env_id, t.index) + longer
+        outcome, steps, seconds = "completed", int(lengths.sum()), lengths.sum() / rate
         if early_divergence and t.config.env_id == "ALE/Seaquest-v5" and t.index == 1:
             lengths, outcome, steps, seconds = np.zeros(0, dtype=np.int64), "diverged", EARLY_STEPS, EARLY_SECONDS
         result = TrialResult(
@@ -207,3 +209,47 @@ def test_a_trial_that_diverged_before_its_first_episode_ended_counts_at_the_step
     rate = (kept.sum() + EARLY_STEPS) / (kept.sum() / 1000.0 + EARLY_SECONDS)  # not (1000 + 100) / 2
     assert row["agent_steps_per_second"] == f"{rate:.0f}"
     assert float(row["frames_per_episode"]) == pytest.approx(5 * kept[-TAIL:].mean(), abs=0.5)
+
+
+def test_two_short_sweeps_of_the_same_games_pool_their_trials_and_their_speed(
+    make_sweep_store, _mlflow_template, tmp_path, capsys
+):
+    """The alpha sweep and the method comparison, both 1,000,000 frames a trial, each from its committed report: every
+    trial of both stands for a long trial, and a game's speed is both sweeps' steps over their seconds."""
+    from sweep.report.build import make_report
+
+    second = SHORT.replace("atari-cost-short", "atari-cost-second").replace("seed: 3", "seed: 4")
+    files, reports = [], []
+    planted = (("atari-cost-pool-a", SHORT, 0, 1000.0), ("atari-cost-pool-b", second, 40, 500.0))
+    for label, text, longer, rate in planted:
+        uri, spec = _plant(make_sweep_store, label, text=text, longer=longer, rate=rate)
+        files.append(tmp_path / f"{spec.name}.yaml")
+        files[-1].write_text(text)
+        reports.append(tmp_path / spec.name)
+        make_report(spec.name, uri, reports[-1], random_episodes=0, figures=False)
+    (tmp_path / "long.yaml").write_text(LONG)
+    shutil.copy(_mlflow_template, tmp_path / "empty.db")  # a new machine's store: every trial from the files
+    empty = f"sqlite:///{tmp_path / 'empty.db'}"
+    out = tmp_path / "pooled.csv"
+    # The trials.csv files in either order: each goes to the file whose trials it holds.
+    argv = [str(tmp_path / "long.yaml"), "--from", str(files[0]), "--from", str(files[1]),
+            "--trials-csv", str(reports[1] / "trials.csv"), "--trials-csv", str(reports[0] / "trials.csv")]  # fmt: skip
+    assert main([*argv, "--tracking-uri", empty, "--out", str(out)]) == 0
+    assert "predicted from atari-cost-short + atari-cost-second" in capsys.readouterr().out
+    rows = {r["game"]: r for r in csv.DictReader(out.open())}
+    for game in ("ALE/Breakout-v5", "ALE/Seaquest-v5"):
+        lengths = [_lengths(game, i) + longer for longer in (0, 40) for i in range(2)]
+        each = [x.sum() + (1000 - x.size) * x[-TAIL:].mean() for x in lengths]
+        assert (rows[game]["short_trials"], rows[game]["timed_trials"]) == ("4", "4")
+        assert float(rows[game]["predicted_steps_per_trial"]) == pytest.approx(np.mean(each), rel=1e-3)
+        steps = sum(x.sum() for x in lengths)
+        seconds = sum(x.sum() for x in lengths[:2]) / 1000.0 + sum(x.sum() for x in lengths[2:]) / 500.0
+        assert rows[game]["agent_steps_per_second"] == f"{steps / seconds:.0f}"
+    # A trials.csv of neither sweep is refused, named, before anything is printed.
+    stranger = tmp_path / "stranger.yaml"
+    stranger.write_text(SHORT.replace("atari-cost-short", "atari-cost-stranger").replace("m: 1000", "m: 7"))
+    assert main([str(tmp_path / "long.yaml"), "--from", str(stranger), "--from", str(files[1]),
+                 "--trials-csv", str(reports[0] / "trials.csv"), "--tracking-uri", empty]) == 2  # fmt: skip
+    captured = capsys.readouterr()
+    assert f"--trials-csv {reports[0] / 'trials.csv'}: not the trials of any --from file" in captured.err
+    assert captured.out == ""
