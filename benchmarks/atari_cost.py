@@ -208,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
             if carried_row:
                 lengths = np.asarray(episodes[row[key]]["length"], dtype=float) if row[key] in episodes else np.zeros(0)
             else:
-                lengths = np.asarray(tr.read_curve(row["run_id"])["length"], dtype=float)
+                lengths = np.asarray(tr.read_curve(row["run_id"], row.get("artifact_uri"))["length"], dtype=float)
             seconds = row.get("metrics.seconds")  # absent from a trials.csv older than the column
             seconds = float(seconds) if seconds and not pd.isna(seconds) else float("nan")
             add(str(row.get("params.env_id", "")), lengths, diverged, seconds, float(row["metrics.steps"]))

@@ -43,6 +43,7 @@ import time
 import traceback
 import typing
 import urllib.parse
+import urllib.request
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -751,12 +752,23 @@ class Tracking:
                 Path(tmp, name).write_text(text, encoding="utf-8")
             self._call("log_artifacts", run_id, tmp)
 
-    def read_curve(self, run_id: str) -> dict[str, list]:
-        """A FINISHED trial's ``curve.csv`` (``curve_csv``): ``episode``, ``return`` and ``length`` columns."""
-        with tempfile.TemporaryDirectory(prefix="sweep-curve-") as tmp:
-            local = self._call("download_artifacts", run_id, "curve.csv", tmp)
-            with open(local, newline="") as f:
+    def read_curve(self, run_id: str, artifact_uri: str | None = None) -> dict[str, list]:
+        """A FINISHED trial's ``curve.csv`` (``curve_csv``): ``episode``, ``return`` and ``length`` columns.
+
+        ``artifact_uri``: the run's, as ``search_runs`` lists it.  Where that is a directory on this machine (a
+        ``file:`` URI, the default beside an SQLite store), the file is read where it is: asking the store for it
+        looks the run up and copies the file first, about 5 times the CPU, which a report of hundreds of Atari
+        trials paid once per trial.  Any other URI (a tracking server's ``mlflow-artifacts:``) goes through the
+        store, as before."""
+        folder = local_artifact_dir(artifact_uri)
+        if folder is not None:
+            with open(folder / "curve.csv", newline="") as f:
                 rows = list(csv.DictReader(f))
+        else:
+            with tempfile.TemporaryDirectory(prefix="sweep-curve-") as tmp:
+                local = self._call("download_artifacts", run_id, "curve.csv", tmp)
+                with open(local, newline="") as f:
+                    rows = list(csv.DictReader(f))
         return {
             "episode": [int(r["episode"]) for r in rows],
             "return": [float(r["return"]) for r in rows],
@@ -765,6 +777,19 @@ class Tracking:
 
     def status(self, run_id: str) -> str:
         return self._call("get_run", run_id).info.status
+
+
+def local_artifact_dir(artifact_uri: str | None) -> Path | None:
+    """The directory on this machine that a run's artifact URI names (``file:`` or a plain absolute path), else
+    None (no URI, or one of a server or a cloud store, which only MLflow can read)."""
+    if not isinstance(artifact_uri, str) or not artifact_uri:
+        return None
+    parsed = urllib.parse.urlparse(artifact_uri)
+    if parsed.scheme == "file" and parsed.netloc in ("", "localhost"):
+        return Path(urllib.request.url2pathname(parsed.path))
+    if parsed.scheme == "" and Path(artifact_uri).is_absolute():
+        return Path(artifact_uri)
+    return None
 
 
 def _quote(value: str) -> str:

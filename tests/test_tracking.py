@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 from mlflow.entities import Param
 
@@ -181,3 +182,31 @@ def test_a_wal_store_commits_without_fsync_and_other_sqlite_files_keep_full(tmp_
     with other.connect() as con:
         assert con.exec_driver_sql("PRAGMA journal_mode").scalar() == "delete"
         assert con.exec_driver_sql("PRAGMA synchronous").scalar() == 2
+
+
+def test_a_curve_in_a_local_artifact_folder_is_read_in_place_and_any_other_through_the_store(
+    make_sweep_store, tmp_path
+):
+    """``read_curve`` with the run's artifact URI reads a ``file:`` folder's curve.csv where it is (no lookup, no
+    copy); a server's or a cloud store's URI, or none, goes through the store.  Both give the same columns."""
+    from sweep.tracking import local_artifact_dir
+    from tests.planted import figure2_result
+
+    _, tracking, spec, exp, parent = make_sweep_store("read-curve", SWEEP)
+    trial = spec.trials[0]
+    run_id = tracking.start_trial(exp, parent, spec.name, trial, 1, spec.feature_kind)
+    tracking.finish_trial(run_id, spec.name, trial, figure2_result(trial.config, 150.0), 1, spec.feature_kind)
+    uri = tracking.client.get_run(run_id).info.artifact_uri
+    assert uri.startswith("file://") and local_artifact_dir(uri) == Path(uri.removeprefix("file://"))
+    through_store = tracking.read_curve(run_id)
+    assert through_store["length"] and tracking.read_curve(run_id, uri) == through_store
+    # In place: a folder given as the URI is what is read, not the store's copy of the run's file.
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "curve.csv").write_text("episode,return,length\n0,-7.0,7\n")
+    expected = {"episode": [0], "return": [-7.0], "length": [7]}
+    assert tracking.read_curve(run_id, elsewhere.as_uri()) == tracking.read_curve(run_id, str(elsewhere)) == expected
+    for remote in ("mlflow-artifacts:/1/abc/artifacts", "s3://bucket/1/abc/artifacts", "file://host/x", "", None):
+        assert local_artifact_dir(remote) is None
+        if remote is not None and remote.startswith("mlflow"):
+            assert tracking.read_curve(run_id, remote) == through_store  # through the store: the run's own file

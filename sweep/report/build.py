@@ -378,6 +378,8 @@ def _atari_learning(
     if atari.empty:
         return
     run_of = dict(zip(fin[f"tags.{TAG_KEY}"], fin["run_id"], strict=True))
+    # Where each store run keeps its artifacts, for read_curve to read a local curve.csv in place.
+    uri_of = dict(zip(fin[f"tags.{TAG_KEY}"], fin.get("artifact_uri", pd.Series(None, index=fin.index)), strict=True))
     frames_of = pd.to_numeric(fin.get("params.max_frames", pd.Series(dtype=object)), errors="coerce")
     protocols = set(fin.get("params.protocol", pd.Series(["paper"])).fillna("paper").astype(str))
     if len(protocols) > 1:
@@ -388,7 +390,8 @@ def _atari_learning(
     def episodes(key: str) -> pd.DataFrame:
         if key in carried:
             return by_key[key][list(CURVE_COLUMNS)].reset_index(drop=True)
-        return pd.DataFrame(tracking.read_curve(run_of[key])).assign(key=key)[list(CURVE_COLUMNS)]
+        curve = tracking.read_curve(run_of[key], uri_of[key])
+        return pd.DataFrame(curve).assign(key=key)[list(CURVE_COLUMNS)]
 
     parts = [
         episodes(t.key).assign(env_id=t.env_id, game=game_name(t.env_id), hashing=t.hashing, m=t.m, alpha=t.alpha)
