@@ -639,13 +639,16 @@ class Tracking:
         result: TrialResult,
         attempt: int,
         feature_kind: str,
-        every: int = 1,
+        every: int = 0,
         claim: tuple[str, str] | None = None,
     ) -> dict[str, float]:
         """Log a trial's result and terminate its run FINISHED: the commit point of the trial.
 
-        ``every`` > 1 logs the per-episode metrics of every ``every``-th episode and the last;
-        ``every`` = 0 chooses it so that at most ``EPISODE_METRIC_POINTS`` points are logged per metric.
+        ``every`` > 1 logs the per-episode metrics of every ``every``-th episode and the last, 1 every episode;
+        ``every`` = 0 (the default, as a sweep file's ``episode_metrics_every: auto``) chooses it so that at most
+        ``EPISODE_METRIC_POINTS`` points are logged per metric.  The sweep's worker passes the file's setting; the
+        default is what a trial planted by a test or a benchmark logs, the same as a sweep does by default (with
+        1, a planted 600-episode trial took five times the CPU of one logged as sweeps log it).
         ``claim``: see ``check_commit``.
         """
         ts = _now_ms()
