@@ -116,7 +116,7 @@ def store(make_sweep_store):
 def report(store, tmp_path_factory):
     spec, uri, _ = store
     out = tmp_path_factory.mktemp("atari-report")
-    return make_report(spec.name, uri, out, random_episodes=0), out
+    return make_report(spec.name, uri, out, random_episodes=0, figures=False), out  # its tests read the tables
 
 
 def _planted() -> dict[tuple[str, str, int], np.ndarray]:
@@ -531,7 +531,7 @@ def test_a_report_rebuilt_from_its_committed_files_carries_the_learning_curves(r
     sweep_file = tmp_path / "atari.yaml"
     sweep_file.write_text(SWEEP)
     args = ["report", str(sweep_file), "--tracking-uri", f"sqlite:///{tmp_path / 'gone' / 'mlflow.db'}"]
-    args += ["--random-episodes", "0", "--trials-csv", str(committed / "trials.csv")]
+    args += ["--random-episodes", "0", "--trials-csv", str(committed / "trials.csv"), "--no-figures"]
     assert main(args + ["--out", str(tmp_path / "rebuilt")]) == 0
     # Not summary.csv: its failed column counts the store's FAILED runs, which a trials.csv does not hold.
     for name in ("learning_curves.csv", "normalized_scores.csv", "welch.csv", "score_distribution.csv"):

@@ -140,7 +140,7 @@ def test_cli_report_takes_the_sweep_file(store, tmp_path, capsys):
     spec, uri, _, _, _ = store
     f = tmp_path / "sweep.yaml"
     f.write_text(SWEEP)
-    assert main(["report", str(f), "--tracking-uri", uri, "--out", str(tmp_path / "rep")]) == 0
+    assert main(["report", str(f), "--tracking-uri", uri, "--out", str(tmp_path / "rep"), "--no-figures"]) == 0
     out = capsys.readouterr().out
     assert "tug_of_war" in out and "final_score_mean" in out
     assert (tmp_path / "rep" / "summary.csv").exists()
